@@ -1,0 +1,677 @@
+//! The batched simulator: E environments of n pursuers each, stepped together.
+//!
+//! Each environment ([`World`]) keeps its pursuers in struct-of-arrays buffers sized once at
+//! construction; a step allocates nothing. Environments are independent, so they are stepped in
+//! parallel with rayon, and each one has its own random stream ([`crate::scenario::env_rng`]):
+//! results are bit-identical whatever the thread count or the batch size.
+//!
+//! One physics step of one environment, in order:
+//! 1. the geometry of every active pursuer relative to the target;
+//! 2. the nearest colliding pursuer of each (Algorithm 1);
+//! 3. the guidance law, then the control mode, give the applied acceleration;
+//! 4. the exact zero-order-hold arc moves every pursuer, the target moves at its velocity;
+//! 5. the metrics take the step, including the closest approach of every nearby pair.
+
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{require_len, require_positive, EncircleError, Result};
+use crate::geometry::{closest_approach, Relative};
+use crate::guidance::{law_for, GuidanceLaw, GuidanceParams};
+use crate::kinematics::{advance, wrap_angle, PursuerState, TargetState};
+use crate::metrics::{summarize, AgentMetrics, AgentStep, EpisodeSummary};
+use crate::neighbours::{NeighbourSearch, Positions, SearchMethod};
+use crate::scenario::{env_rng, Scenario};
+
+/// What drives a pursuer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControlMode {
+    /// The guidance law alone; the action is ignored.
+    #[default]
+    Analytic,
+    /// `a = sat(a_law + action * residual_scale)`, action in [-1, 1].
+    Residual,
+    /// `a = action * accel_max`, action in [-1, 1].
+    Direct,
+}
+
+impl ControlMode {
+    /// The names accepted by [`ControlMode::parse`].
+    pub const NAMES: [&'static str; 3] = ["analytic", "residual", "direct"];
+
+    /// Parses `"analytic"`, `"residual"` or `"direct"`.
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "analytic" => Ok(Self::Analytic),
+            "residual" => Ok(Self::Residual),
+            "direct" => Ok(Self::Direct),
+            _ => Err(EncircleError::UnknownOption {
+                what: "control mode".into(),
+                value: name.into(),
+                allowed: Self::NAMES.join(", "),
+            }),
+        }
+    }
+}
+
+/// Configuration of a batch. Every field is checked by [`BatchSim::new`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchConfig {
+    /// Number of environments E (>= 1).
+    pub num_envs: usize,
+    /// Guidance parameters, shared by every pursuer.
+    pub params: GuidanceParams,
+    /// Physics step [s]. Default 0.01.
+    pub dt: f64,
+    /// Control mode of each pursuer; its length is the number of pursuers n (>= 1).
+    pub control: Vec<ControlMode>,
+    /// Scale of a residual action [m/s^2]: action 1 adds this much. Default 10.
+    pub residual_scale: f64,
+    /// Pairs closer than this [m] collide. Default 5.
+    pub collision_radius: f64,
+    /// |e_i| below this [m] counts as enclosed. Default 2 (2% of r_d).
+    pub enclose_tolerance: f64,
+    /// Neighbour search. Default [`SearchMethod::Auto`].
+    pub search: SearchMethod,
+    /// Worker threads; 0 uses rayon's global pool (all cores). Default 0.
+    pub threads: usize,
+}
+
+impl BatchConfig {
+    /// E environments of `n` pursuers under the analytic law with the given parameters.
+    pub fn analytic(num_envs: usize, n: usize, params: GuidanceParams) -> Self {
+        Self {
+            num_envs,
+            params,
+            dt: 0.01,
+            control: vec![ControlMode::Analytic; n],
+            residual_scale: 10.0,
+            collision_radius: 5.0,
+            enclose_tolerance: 2.0,
+            search: SearchMethod::Auto,
+            threads: 0,
+        }
+    }
+
+    /// Number of pursuers per environment.
+    pub fn num_pursuers(&self) -> usize {
+        self.control.len()
+    }
+
+    fn validate(&self) -> Result<()> {
+        if self.num_envs == 0 {
+            return Err(EncircleError::invalid("num_envs", 0, "must be >= 1"));
+        }
+        if self.control.is_empty() {
+            return Err(EncircleError::invalid("n_pursuers", 0, "must be >= 1"));
+        }
+        if self.control.len() > u32::MAX as usize {
+            return Err(EncircleError::invalid(
+                "n_pursuers",
+                self.control.len(),
+                "must fit in 32 bits",
+            ));
+        }
+        self.params.validate()?;
+        require_positive("dt", self.dt)?;
+        require_positive("residual_scale", self.residual_scale)?;
+        require_positive("collision_radius", self.collision_radius)?;
+        require_positive("enclose_tolerance", self.enclose_tolerance)?;
+        Ok(())
+    }
+}
+
+/// One environment: the state of its pursuers and target, what the last step did, and its
+/// metrics. Fields are read through the accessors; [`BatchSim`] writes them.
+#[derive(Debug, Clone)]
+pub struct World {
+    target: TargetState,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    heading: Vec<f64>,
+    active: Vec<bool>,
+    accel: Vec<f64>,
+    law_accel: Vec<f64>,
+    sliding: Vec<f64>,
+    nearest: Vec<Option<u32>>,
+    step_min_distance: Vec<f64>,
+    rel: Vec<Relative>,
+    scratch: Vec<PursuerState>,
+    prev_x: Vec<f64>,
+    prev_y: Vec<f64>,
+    search: NeighbourSearch,
+    metrics: Vec<AgentMetrics>,
+    time: f64,
+    steps: u64,
+    rng: ChaCha8Rng,
+}
+
+/// Per-step settings shared by all environments, copied out of the config once per call.
+#[derive(Clone, Copy)]
+struct StepSettings<'a> {
+    dt: f64,
+    control: &'a [ControlMode],
+    residual_scale: f64,
+    collision_radius: f64,
+    enclose_tolerance: f64,
+}
+
+impl World {
+    fn new(n: usize, search: SearchMethod, rng: ChaCha8Rng) -> Self {
+        Self {
+            target: TargetState::default(),
+            x: vec![0.0; n],
+            y: vec![0.0; n],
+            heading: vec![0.0; n],
+            active: vec![true; n],
+            accel: vec![0.0; n],
+            law_accel: vec![0.0; n],
+            sliding: vec![0.0; n],
+            nearest: vec![None; n],
+            step_min_distance: vec![f64::INFINITY; n],
+            rel: vec![Relative::default(); n],
+            scratch: vec![PursuerState::default(); n],
+            prev_x: vec![0.0; n],
+            prev_y: vec![0.0; n],
+            search: NeighbourSearch::new(search, n),
+            metrics: vec![AgentMetrics::default(); n],
+            time: 0.0,
+            steps: 0,
+            rng,
+        }
+    }
+
+    /// Starts a new episode from `states` and `target`; all pursuers active, metrics cleared.
+    fn reset(&mut self, states: &[PursuerState], target: TargetState) {
+        self.target = target;
+        for (i, s) in states.iter().enumerate() {
+            (self.x[i], self.y[i], self.heading[i]) = (s.x, s.y, wrap_angle(s.heading));
+        }
+        self.active.fill(true);
+        self.accel.fill(0.0);
+        self.law_accel.fill(0.0);
+        self.sliding.fill(0.0);
+        self.nearest.fill(None);
+        self.step_min_distance.fill(f64::INFINITY);
+        self.metrics.fill(AgentMetrics::default());
+        self.time = 0.0;
+        self.steps = 0;
+    }
+
+    fn positions(&self) -> Positions<'_> {
+        Positions {
+            x: &self.x,
+            y: &self.y,
+            active: &self.active,
+        }
+    }
+
+    /// `substeps` physics steps with `actions` (one per pursuer) held throughout.
+    fn advance(
+        &mut self,
+        law: &dyn GuidanceLaw,
+        set: StepSettings<'_>,
+        actions: &[f64],
+        substeps: usize,
+    ) {
+        self.step_min_distance.fill(f64::INFINITY);
+        for _ in 0..substeps {
+            self.physics_step(law, set, actions);
+        }
+    }
+
+    /// Steps 1 and 2: geometry and nearest colliding pursuers at the current positions.
+    fn sense(&mut self, p: &GuidanceParams, collision_radius: f64) {
+        for i in 0..self.x.len() {
+            if self.active[i] {
+                self.rel[i] =
+                    Relative::from_parts(self.x[i], self.y[i], self.heading[i], &self.target);
+            }
+        }
+        // Cells at least as wide as the farthest distance any query must find.
+        let cell = p.sensing_range.max(collision_radius);
+        let pos = Positions {
+            x: &self.x,
+            y: &self.y,
+            active: &self.active,
+        };
+        self.search.rebuild(pos, cell);
+        self.search
+            .nearest_colliding(pos, &self.rel, p.sensing_range, &mut self.nearest);
+    }
+
+    /// The law at the current state, without moving: fills `law_accel`, `sliding`, `nearest`.
+    fn evaluate(&mut self, law: &dyn GuidanceLaw, collision_radius: f64) {
+        self.sense(law.params(), collision_radius);
+        for i in 0..self.x.len() {
+            let cmd = if self.active[i] {
+                let nearest_rel = self.nearest[i].map(|j| self.rel[j as usize]);
+                law.command(&self.rel[i], nearest_rel.as_ref())
+            } else {
+                Default::default()
+            };
+            (self.law_accel[i], self.sliding[i]) = (cmd.accel, cmd.sliding);
+        }
+    }
+
+    fn physics_step(&mut self, law: &dyn GuidanceLaw, set: StepSettings<'_>, actions: &[f64]) {
+        let p = law.params();
+        let n = self.x.len();
+        self.sense(p, set.collision_radius);
+        let t_start = self.time;
+        let orbit = p.orbit_accel();
+        for i in 0..n {
+            if !self.active[i] {
+                self.accel[i] = 0.0;
+                continue;
+            }
+            let own = self.rel[i];
+            let nearest_rel = self.nearest[i].map(|j| self.rel[j as usize]);
+            let cmd = law.command(&own, nearest_rel.as_ref());
+            let (accel, saturated) = match set.control[i] {
+                ControlMode::Analytic => (cmd.accel, cmd.saturated()),
+                ControlMode::Residual => {
+                    let demand = cmd.accel + actions[i] * set.residual_scale;
+                    (
+                        demand.clamp(-p.accel_max, p.accel_max),
+                        demand.abs() > p.accel_max,
+                    )
+                }
+                ControlMode::Direct => (actions[i] * p.accel_max, false),
+            };
+            self.law_accel[i] = cmd.accel;
+            self.sliding[i] = cmd.sliding;
+            self.accel[i] = accel;
+            self.prev_x[i] = self.x[i];
+            self.prev_y[i] = self.y[i];
+            let next = advance(
+                PursuerState {
+                    x: self.x[i],
+                    y: self.y[i],
+                    heading: self.heading[i],
+                },
+                p.speed,
+                accel,
+                set.dt,
+            );
+            (self.x[i], self.y[i], self.heading[i]) = (next.x, next.y, next.heading);
+            let step = AgentStep {
+                accel,
+                saturated,
+                sliding: cmd.sliding,
+                nearest: if cmd.repulsion { self.nearest[i] } else { None },
+                bearing: own.bearing,
+                abs_range_error: own.range_error(p.radius).abs(),
+            };
+            self.metrics[i].record(&step, set.dt, t_start, orbit, set.enclose_tolerance);
+        }
+        self.target.advance(set.dt);
+        self.steps += 1;
+        // A product, not a running sum: the clock must not drift over long episodes.
+        self.time = self.steps as f64 * set.dt;
+
+        // Pairs found from the start-of-step grid: a pursuer moves at most v dt per step, far
+        // less than a cell, so no pair within the collision radius is missed.
+        let pos = Positions {
+            x: &self.prev_x,
+            y: &self.prev_y,
+            active: &self.active,
+        };
+        for i in 0..n {
+            if !self.active[i] {
+                continue;
+            }
+            let (xs, ys, xe, ye) = (&self.prev_x, &self.prev_y, &self.x, &self.y);
+            let (metrics, step_min) = (&mut self.metrics, &mut self.step_min_distance);
+            self.search.for_each_candidate(pos, i, |j| {
+                if j > i {
+                    let d = closest_approach(
+                        (xs[i], ys[i]),
+                        (xe[i], ye[i]),
+                        (xs[j], ys[j]),
+                        (xe[j], ye[j]),
+                    );
+                    metrics[i].observe_distance(d, t_start, set.collision_radius);
+                    metrics[j].observe_distance(d, t_start, set.collision_radius);
+                    step_min[i] = step_min[i].min(d);
+                    step_min[j] = step_min[j].min(d);
+                }
+            });
+        }
+    }
+
+    /// The smallest distance between two active pursuers now [m] (see
+    /// [`AgentMetrics::min_distance`] for when it is exact), and `INFINITY` if none is in reach.
+    pub fn min_pair_distance(&mut self, cell: f64) -> f64 {
+        self.search.rebuild(
+            Positions {
+                x: &self.x,
+                y: &self.y,
+                active: &self.active,
+            },
+            cell,
+        );
+        let pos = self.positions();
+        let mut best = f64::INFINITY;
+        for i in (0..self.x.len()).filter(|&i| self.active[i]) {
+            self.search.for_each_candidate(pos, i, |j| {
+                if j > i {
+                    best = best.min(crate::geometry::distance_squared(
+                        pos.x[i], pos.y[i], pos.x[j], pos.y[j],
+                    ));
+                }
+            });
+        }
+        best.sqrt()
+    }
+
+    /// Pursuer states now.
+    pub fn state(&self, i: usize) -> PursuerState {
+        PursuerState {
+            x: self.x[i],
+            y: self.y[i],
+            heading: self.heading[i],
+        }
+    }
+    /// The target now.
+    pub fn target(&self) -> TargetState {
+        self.target
+    }
+    /// x [m] of each pursuer.
+    pub fn x(&self) -> &[f64] {
+        &self.x
+    }
+    /// y [m] of each pursuer.
+    pub fn y(&self) -> &[f64] {
+        &self.y
+    }
+    /// Heading [rad] of each pursuer.
+    pub fn heading(&self) -> &[f64] {
+        &self.heading
+    }
+    /// Which pursuers take part.
+    pub fn active(&self) -> &[bool] {
+        &self.active
+    }
+    /// Acceleration applied in the last physics step [m/s^2].
+    pub fn accel(&self) -> &[f64] {
+        &self.accel
+    }
+    /// The law's (saturated) acceleration in the last physics step [m/s^2].
+    pub fn law_accel(&self) -> &[f64] {
+        &self.law_accel
+    }
+    /// S_i in the last physics step [m/s].
+    pub fn sliding(&self) -> &[f64] {
+        &self.sliding
+    }
+    /// The nearest colliding pursuer in the last physics step.
+    pub fn nearest(&self) -> &[Option<u32>] {
+        &self.nearest
+    }
+    /// Each pursuer's closest approach to any other during the last [`BatchSim::step`] [m].
+    pub fn step_min_distance(&self) -> &[f64] {
+        &self.step_min_distance
+    }
+    /// Running metrics of each pursuer.
+    pub fn metrics(&self) -> &[AgentMetrics] {
+        &self.metrics
+    }
+    /// Simulated time since the reset [s].
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// Physics steps since the reset.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+}
+
+/// E environments stepped together.
+#[derive(Debug)]
+pub struct BatchSim {
+    config: BatchConfig,
+    law: Box<dyn GuidanceLaw>,
+    worlds: Vec<World>,
+    pool: Option<rayon::ThreadPool>,
+    /// The actions of analytic-only batches stepped with `None`.
+    zeros: Vec<f64>,
+}
+
+impl BatchSim {
+    /// Validates `config` and allocates every buffer. Environments start at the origin and must
+    /// be reset before they are stepped; their random streams are seeded with 0.
+    pub fn new(config: BatchConfig) -> Result<Self> {
+        config.validate()?;
+        let law = law_for(config.params)?;
+        let n = config.num_pursuers();
+        let worlds = (0..config.num_envs)
+            .map(|e| World::new(n, config.search, env_rng(0, e as u64)))
+            .collect();
+        let pool = match config.threads {
+            0 => None,
+            t => Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .map_err(|e| EncircleError::invalid("threads", t, &e.to_string()))?,
+            ),
+        };
+        Ok(Self {
+            config,
+            law,
+            worlds,
+            pool,
+            zeros: vec![0.0; n],
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &BatchConfig {
+        &self.config
+    }
+    /// Number of environments.
+    pub fn num_envs(&self) -> usize {
+        self.worlds.len()
+    }
+    /// Pursuers per environment.
+    pub fn num_pursuers(&self) -> usize {
+        self.config.num_pursuers()
+    }
+    /// Environment `e`.
+    pub fn world(&self, e: usize) -> &World {
+        &self.worlds[e]
+    }
+    /// All environments.
+    pub fn worlds(&self) -> &[World] {
+        &self.worlds
+    }
+
+    fn check_env(&self, e: usize) -> Result<()> {
+        if e < self.worlds.len() {
+            Ok(())
+        } else {
+            Err(EncircleError::invalid(
+                "env",
+                e,
+                &format!("must be < num_envs = {}", self.worlds.len()),
+            ))
+        }
+    }
+
+    /// Re-seeds environment `e`'s random stream to `(seed, stream)`.
+    pub fn seed_env(&mut self, e: usize, seed: u64, stream: u64) -> Result<()> {
+        self.check_env(e)?;
+        self.worlds[e].rng = env_rng(seed, stream);
+        Ok(())
+    }
+
+    /// Starts a new episode in environment `e` from explicit states (n of them).
+    pub fn reset_env(
+        &mut self,
+        e: usize,
+        states: &[PursuerState],
+        target: TargetState,
+    ) -> Result<()> {
+        self.check_env(e)?;
+        require_len(
+            "states",
+            states.len(),
+            self.num_pursuers(),
+            &format!("({}, 3)", self.num_pursuers()),
+        )?;
+        for (k, s) in states.iter().enumerate() {
+            crate::error::require_finite(&format!("states[{k}]"), &[s.x, s.y, s.heading])?;
+        }
+        crate::error::require_finite("target", &[target.x, target.y, target.vx, target.vy])?;
+        self.worlds[e].reset(states, target);
+        Ok(())
+    }
+
+    /// Starts a new episode in environment `e` from `scenario`, drawing from `e`'s stream.
+    /// Allocation-free: the states are drawn straight into the environment's buffers.
+    pub fn reset_env_from(&mut self, e: usize, scenario: &Scenario) -> Result<()> {
+        self.check_env(e)?;
+        let n = self.num_pursuers();
+        if scenario.num_pursuers() != n {
+            return Err(EncircleError::invalid(
+                "scenario",
+                &scenario.name,
+                &format!("has {} pursuers, the batch {n}", scenario.num_pursuers()),
+            ));
+        }
+        let world = &mut self.worlds[e];
+        let mut drawn = std::mem::take(&mut world.scratch);
+        scenario.fill_initial_states(&mut world.rng, &mut drawn);
+        world.reset(&drawn, scenario.target);
+        world.scratch = drawn;
+        Ok(())
+    }
+
+    /// Deactivates pursuer `i` of environment `e`: it stops moving and is no longer anyone's
+    /// neighbour until the environment is reset.
+    pub fn deactivate(&mut self, e: usize, i: usize) -> Result<()> {
+        self.check_env(e)?;
+        if i >= self.num_pursuers() {
+            return Err(EncircleError::invalid(
+                "pursuer",
+                i,
+                &format!("must be < n_pursuers = {}", self.num_pursuers()),
+            ));
+        }
+        self.worlds[e].active[i] = false;
+        Ok(())
+    }
+
+    /// Advances every environment by `substeps` physics steps, holding `actions` (E x n
+    /// entries in [-1, 1], environment-major) throughout. Analytic pursuers ignore their
+    /// action; `None` is allowed when every pursuer is analytic.
+    pub fn step(&mut self, actions: Option<&[f64]>, substeps: usize) -> Result<()> {
+        let n = self.num_pursuers();
+        let envs = self.worlds.len();
+        match actions {
+            Some(actions) => {
+                require_len(
+                    "actions",
+                    actions.len(),
+                    envs * n,
+                    &format!("({envs}, {n})"),
+                )?;
+                crate::error::require_finite("actions", actions)?;
+                if let Some(k) = actions.iter().position(|a| a.abs() > 1.0) {
+                    return Err(EncircleError::invalid(
+                        &format!("actions[{k}]"),
+                        actions[k],
+                        "must be in [-1, 1]",
+                    ));
+                }
+            }
+            None => {
+                if let Some(i) = self
+                    .config
+                    .control
+                    .iter()
+                    .position(|&c| c != ControlMode::Analytic)
+                {
+                    return Err(EncircleError::invalid(
+                        "actions",
+                        "None",
+                        &format!("pursuer {i} is not analytic and needs an action"),
+                    ));
+                }
+            }
+        }
+        let set = StepSettings {
+            dt: self.config.dt,
+            control: &self.config.control,
+            residual_scale: self.config.residual_scale,
+            collision_radius: self.config.collision_radius,
+            enclose_tolerance: self.config.enclose_tolerance,
+        };
+        let law = &*self.law;
+        let zeros = &self.zeros;
+        let work = |(e, world): (usize, &mut World)| {
+            let a = actions.map_or(&zeros[..], |all| &all[e * n..(e + 1) * n]);
+            world.advance(law, set, a, substeps);
+        };
+        for_each_world(
+            &mut self.worlds,
+            self.pool.as_ref(),
+            self.config.threads,
+            work,
+        );
+        Ok(())
+    }
+
+    /// The smallest pairwise distance in environment `e` now [m]; see [`World::min_pair_distance`].
+    pub fn world_mut_min_distance(&mut self, e: usize, cell: f64) -> f64 {
+        self.worlds[e].min_pair_distance(cell)
+    }
+
+    /// Evaluates the law at every environment's current state without moving anything, so
+    /// that [`World::law_accel`], [`World::sliding`] and [`World::nearest`] describe the state
+    /// the next step starts from (after [`BatchSim::step`] they describe the last step's start).
+    pub fn evaluate(&mut self) {
+        let law = &*self.law;
+        let radius = self.config.collision_radius;
+        for_each_world(
+            &mut self.worlds,
+            self.pool.as_ref(),
+            self.config.threads,
+            |(_, world)| world.evaluate(law, radius),
+        );
+    }
+
+    /// The episode summary of environment `e` so far.
+    pub fn summary(&self, e: usize) -> EpisodeSummary {
+        let w = &self.worlds[e];
+        summarize(
+            &w.metrics,
+            w.time,
+            self.config.collision_radius,
+            self.config.enclose_tolerance,
+        )
+    }
+}
+
+/// Runs `work` on every (index, world): in this thread for a single environment or one
+/// thread, else on `pool` (or rayon's global pool). Worlds are independent, so the result is
+/// the same either way.
+fn for_each_world<F>(
+    worlds: &mut [World],
+    pool: Option<&rayon::ThreadPool>,
+    threads: usize,
+    work: F,
+) where
+    F: Fn((usize, &mut World)) + Send + Sync,
+{
+    if worlds.len() == 1 || threads == 1 {
+        worlds.iter_mut().enumerate().for_each(work);
+    } else if let Some(pool) = pool {
+        pool.install(|| worlds.par_iter_mut().enumerate().for_each(work));
+    } else {
+        worlds.par_iter_mut().enumerate().for_each(work);
+    }
+}

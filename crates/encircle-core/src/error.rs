@@ -1,0 +1,147 @@
+//! The one error type of the engine.
+//!
+//! Every parameter is validated once, where it enters the engine; the message names the
+//! parameter, the value it had and what is allowed, so the caller can fix the input without
+//! reading the source. The binding crate maps each variant to one Python exception.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in the engine.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum EncircleError {
+    /// A scalar parameter is outside its allowed range (not finite, not positive, ...).
+    #[error("invalid parameter `{name}` = {value}: {allowed}")]
+    InvalidParameter {
+        /// The parameter's name as the user spells it.
+        name: String,
+        /// The rejected value, formatted.
+        value: String,
+        /// What the parameter accepts.
+        allowed: String,
+    },
+    /// An input buffer has the wrong number of elements.
+    #[error("`{name}` has shape {got}, expected {expected}")]
+    ShapeMismatch {
+        /// The argument's name.
+        name: String,
+        /// The shape that was expected, e.g. `(6, 3)`.
+        expected: String,
+        /// The shape that was given.
+        got: String,
+    },
+    /// An input array holds a NaN or an infinity.
+    #[error(
+        "`{name}` holds a non-finite value {value} at index {index}: all entries must be finite"
+    )]
+    NonFinite {
+        /// The argument's name.
+        name: String,
+        /// Flat index of the first offending entry.
+        index: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// A string option does not name a known choice.
+    #[error("unknown {what} `{value}`; expected one of: {allowed}")]
+    UnknownOption {
+        /// What kind of option it was (e.g. "scenario", "control mode").
+        what: String,
+        /// The rejected string.
+        value: String,
+        /// The accepted strings, comma separated.
+        allowed: String,
+    },
+    /// A scenario file could not be read or parsed.
+    #[error("scenario file `{path}`: {message}")]
+    ScenarioFile {
+        /// Path of the file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// The engine's result type.
+pub type Result<T> = std::result::Result<T, EncircleError>;
+
+impl EncircleError {
+    /// Shorthand for [`EncircleError::InvalidParameter`].
+    pub fn invalid(name: &str, value: impl std::fmt::Display, allowed: &str) -> Self {
+        Self::InvalidParameter {
+            name: name.to_owned(),
+            value: value.to_string(),
+            allowed: allowed.to_owned(),
+        }
+    }
+}
+
+/// `Ok` if `value` is finite and strictly positive.
+pub fn require_positive(name: &str, value: f64) -> Result<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(EncircleError::invalid(
+            name,
+            value,
+            "must be finite and > 0",
+        ))
+    }
+}
+
+/// `Ok` if `value` is finite and not negative.
+pub fn require_non_negative(name: &str, value: f64) -> Result<()> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(EncircleError::invalid(
+            name,
+            value,
+            "must be finite and >= 0",
+        ))
+    }
+}
+
+/// `Ok` if every entry of `values` is finite.
+pub fn require_finite(name: &str, values: &[f64]) -> Result<()> {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(EncircleError::NonFinite {
+            name: name.to_owned(),
+            index,
+            value: values[index],
+        }),
+    }
+}
+
+/// `Ok` if `got == expected`, otherwise a [`EncircleError::ShapeMismatch`] rendered with `shape`.
+pub fn require_len(name: &str, got: usize, expected: usize, shape: &str) -> Result<()> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(EncircleError::ShapeMismatch {
+            name: name.to_owned(),
+            expected: shape.to_owned(),
+            got: format!("{got} elements"),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_name_parameter_value_and_rule() {
+        let msg = require_positive("speed", -1.0).unwrap_err().to_string();
+        assert_eq!(
+            msg,
+            "invalid parameter `speed` = -1: must be finite and > 0"
+        );
+        let msg = require_finite("actions", &[0.0, f64::NAN])
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("`actions`") && msg.contains("NaN") && msg.contains("index 1"));
+        assert!(require_non_negative("boundary_layer", 0.0).is_ok());
+        assert!(require_non_negative("boundary_layer", f64::INFINITY).is_err());
+    }
+}

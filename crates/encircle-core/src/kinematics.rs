@@ -1,0 +1,186 @@
+//! Unicycle kinematics of a constant-speed pursuer, integrated exactly under a zero-order hold.
+//!
+//! The paper's model is `x' = v cos(chi)`, `y' = v sin(chi)`, `chi' = a / v` with the speed `v`
+//! [m/s] constant and the lateral acceleration `a` [m/s^2] the only input. Holding `a` constant
+//! over a step of `dt` [s] makes the turn rate `omega = a / v` [rad/s] constant, so the pursuer
+//! moves on an exact circular arc (a straight line when `a = 0`). We integrate that arc in closed
+//! form instead of with Euler or RK4: there is no integration error to tune away, and a learned
+//! policy sees the same discrete dynamics at every step size.
+
+use std::f64::consts::PI;
+
+/// Wraps an angle [rad] into `[-pi, pi)`, the paper's range for headings and angle differences.
+///
+/// ```
+/// use encircle_core::kinematics::wrap_angle;
+/// assert_eq!(wrap_angle(std::f64::consts::PI), -std::f64::consts::PI);
+/// assert!((wrap_angle(7.0) - (7.0 - 2.0 * std::f64::consts::PI)).abs() < 1e-15);
+/// ```
+#[inline]
+pub fn wrap_angle(angle: f64) -> f64 {
+    if (-PI..PI).contains(&angle) {
+        return angle;
+    }
+    let wrapped = angle - 2.0 * PI * ((angle + PI) / (2.0 * PI)).floor();
+    // Rounding in the line above can land exactly on +pi (or a hair below -pi).
+    if wrapped >= PI {
+        wrapped - 2.0 * PI
+    } else if wrapped < -PI {
+        wrapped + 2.0 * PI
+    } else {
+        wrapped
+    }
+}
+
+/// The state of one pursuer in the inertial frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct PursuerState {
+    /// East position [m].
+    pub x: f64,
+    /// North position [m].
+    pub y: f64,
+    /// Heading `chi`, counter-clockwise from +x [rad], kept in `[-pi, pi)`.
+    pub heading: f64,
+}
+
+/// The target. The paper's target is stationary; the velocity is here so that a moving target
+/// can be added without changing the state layout. The guidance law assumes it is zero.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct TargetState {
+    /// East position [m].
+    pub x: f64,
+    /// North position [m].
+    pub y: f64,
+    /// East velocity [m/s] (default 0).
+    #[serde(default)]
+    pub vx: f64,
+    /// North velocity [m/s] (default 0).
+    #[serde(default)]
+    pub vy: f64,
+}
+
+impl TargetState {
+    /// A stationary target at `(x, y)` [m].
+    pub fn at(x: f64, y: f64) -> Self {
+        Self {
+            x,
+            y,
+            vx: 0.0,
+            vy: 0.0,
+        }
+    }
+
+    /// Moves the target at constant velocity for `dt` [s].
+    #[inline]
+    pub fn advance(&mut self, dt: f64) {
+        self.x += self.vx * dt;
+        self.y += self.vy * dt;
+    }
+}
+
+/// `sin(u) / u`, accurate near `u = 0` where the quotient loses all its digits.
+#[inline]
+fn sinc(u: f64) -> f64 {
+    if u.abs() < 1e-4 {
+        // Taylor series: the next term, u^4/120, is below 1e-18 here.
+        1.0 - u * u / 6.0
+    } else {
+        u.sin() / u
+    }
+}
+
+/// Advances a pursuer by `dt` [s] at speed `speed` [m/s] with the lateral acceleration `accel`
+/// [m/s^2] held constant (zero-order hold), exactly.
+///
+/// The chord of the arc has length `v dt sinc(omega dt / 2)` and points along the mean heading
+/// `chi + omega dt / 2`; this form is exact for any turn rate and degrades gracefully to the
+/// straight line as `omega -> 0`.
+///
+/// ```
+/// use encircle_core::kinematics::{advance, PursuerState};
+/// let s = advance(PursuerState { x: 0.0, y: 0.0, heading: 0.0 }, 40.0, 0.0, 0.5);
+/// assert_eq!((s.x, s.y, s.heading), (20.0, 0.0, 0.0));
+/// ```
+#[inline]
+pub fn advance(state: PursuerState, speed: f64, accel: f64, dt: f64) -> PursuerState {
+    let turn = accel / speed * dt;
+    let half = 0.5 * turn;
+    let chord = speed * dt * sinc(half);
+    let (sin_mid, cos_mid) = (state.heading + half).sin_cos();
+    PursuerState {
+        x: state.x + chord * cos_mid,
+        y: state.y + chord * sin_mid,
+        heading: wrap_angle(state.heading + turn),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_covers_the_half_open_range() {
+        assert_eq!(wrap_angle(-PI), -PI);
+        assert_eq!(wrap_angle(PI), -PI);
+        assert_eq!(wrap_angle(3.0 * PI), -PI);
+        assert!((wrap_angle(-3.5 * PI) - 0.5 * PI).abs() < 1e-12);
+        for k in -50..50 {
+            let a = wrap_angle(0.37 * f64::from(k));
+            assert!((-PI..PI).contains(&a));
+        }
+    }
+
+    /// A constant turn traces the exact circle of radius v^2/|a| about the centre of curvature.
+    #[test]
+    fn constant_turn_traces_the_exact_circle() {
+        let (v, a, dt): (f64, f64, f64) = (40.0, -16.0, 0.01);
+        let radius = v * v / a.abs(); // 100 m
+        let start = PursuerState {
+            x: 0.0,
+            y: 100.0,
+            heading: 0.0,
+        };
+        // Turning right (a < 0) from heading +x at (0, 100): the centre is at the origin.
+        let mut s = start;
+        let period = 2.0 * PI * radius / v;
+        let steps = (period / dt).round() as usize;
+        for _ in 0..steps {
+            s = advance(s, v, a, dt);
+            let r = (s.x * s.x + s.y * s.y).sqrt();
+            assert!((r - radius).abs() < 1e-9, "r = {r}");
+            // The heading stays tangent, clockwise: chi = theta - pi/2.
+            let theta = s.y.atan2(s.x);
+            assert!(wrap_angle(theta - PI / 2.0 - s.heading).abs() < 1e-9);
+        }
+        // After (almost exactly) one period the pursuer is back where it started.
+        let phase_error = (steps as f64 * dt - period) * v;
+        assert!(
+            ((s.x - start.x).powi(2) + (s.y - start.y).powi(2)).sqrt() < phase_error.abs() + 1e-6
+        );
+    }
+
+    #[test]
+    fn tiny_turns_match_the_straight_line_limit() {
+        let s0 = PursuerState {
+            x: 1.0,
+            y: 2.0,
+            heading: 0.3,
+        };
+        let straight = advance(s0, 40.0, 0.0, 0.01);
+        let almost = advance(s0, 40.0, 1e-12, 0.01);
+        assert!((straight.x - almost.x).abs() < 1e-12 && (straight.y - almost.y).abs() < 1e-12);
+        assert!((straight.x - (1.0 + 0.4 * 0.3f64.cos())).abs() < 1e-15);
+    }
+
+    #[test]
+    fn target_moves_at_constant_velocity() {
+        let mut t = TargetState {
+            x: 1.0,
+            y: 2.0,
+            vx: 3.0,
+            vy: -4.0,
+        };
+        t.advance(0.5);
+        assert_eq!((t.x, t.y), (2.5, 0.0));
+    }
+}

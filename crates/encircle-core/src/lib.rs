@@ -1,0 +1,44 @@
+//! # encircle-core
+//!
+//! A pure-Rust engine for self-organizing multi-agent target enclosing after Ranjan, Sinha &
+//! Cao, "Self-organizing Multiagent Target Enclosing under Limited Information and Safety
+//! Guarantees" (IEEE TAES 2024): n constant-speed unicycle pursuers with bounded lateral
+//! acceleration settle on a circle of radius r_d about a target, each avoiding at most one
+//! "nearest colliding pursuer" through a sliding-mode law with a Gaussian repulsive potential.
+//!
+//! Units are SI throughout (m, s, m/s, m/s^2) and angles are in radians.
+//!
+//! | module | concept |
+//! |---|---|
+//! | [`kinematics`] | pursuer and target state, the exact zero-order-hold arc |
+//! | [`geometry`] | r_iT, theta_iT, sigma_i, e_i, d_ij, psi_ij, r_ij |
+//! | [`neighbours`] | Algorithm 1 (nearest colliding pursuer), brute force and grid |
+//! | [`guidance`] | the sliding-mode law and its no-avoidance variant |
+//! | [`scenario`] | built-in and TOML scenarios, seeded random initial conditions |
+//! | [`batch`] | E environments x n pursuers stepped in parallel |
+//! | [`metrics`] | per-pursuer and per-episode metrics |
+//! | [`trajectory`] | one recorded run |
+//! | [`error`] | the error type |
+//!
+//! ```
+//! use encircle_core::{scenario::Scenario, trajectory::{simulate, SimOptions}};
+//! let s = Scenario::builtin("paper-join").unwrap();
+//! let traj = simulate(&s.initial_states(0), s.target, s.params, SimOptions::steps(100)).unwrap();
+//! assert_eq!(traj.states.len(), 101 * 6 * 3);
+//! ```
+
+// Struct-of-arrays loops index several buffers in lockstep; iterator zips of five slices would
+// hide that more than they help.
+#![allow(clippy::needless_range_loop)]
+
+pub mod batch;
+pub mod error;
+pub mod geometry;
+pub mod guidance;
+pub mod kinematics;
+pub mod metrics;
+pub mod neighbours;
+pub mod scenario;
+pub mod trajectory;
+
+pub use error::{EncircleError, Result};

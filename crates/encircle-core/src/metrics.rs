@@ -1,0 +1,311 @@
+//! Episode metrics, accumulated step by step so that no trajectory has to be stored.
+//!
+//! Conventions (see `docs/` and the research notes): a **collision** is any pair closer than
+//! `collision_radius` [m] at any time, including the closest approach inside a step (relative
+//! speed reaches 2v); **time to enclose** is the first time after which every |e_i| stays below
+//! `enclose_tolerance` [m] to the end of the episode; **effort** is the L1 and L2 integral of
+//! the applied acceleration and the L1 excess over the orbit's v^2 / r_d; **chattering** is the
+//! number of sign changes of S_i per second.
+
+use serde::Serialize;
+
+/// Running metrics of one pursuer.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AgentMetrics {
+    /// Smallest distance to any other pursuer so far, closest approach within steps [m].
+    /// Exact below the neighbour-search cell (>= r_s); with the grid search a larger value is
+    /// an upper bound on the true minimum, and infinity means no pursuer came within reach.
+    pub min_distance: f64,
+    /// Time of the first collision [s], if any.
+    pub collision_time: Option<f64>,
+    /// Start of the current uninterrupted stretch with |e_i| < tolerance [s].
+    pub enclosed_since: Option<f64>,
+    /// Integral of |a| [m/s].
+    pub effort_l1: f64,
+    /// Integral of a^2 [m^2/s^3].
+    pub effort_l2: f64,
+    /// Integral of max(|a| - v^2 / r_d, 0) [m/s].
+    pub effort_excess: f64,
+    /// Steps in which the law's demand exceeded a_max.
+    pub saturated_steps: u64,
+    /// Steps in which the repulsive term acted (delta_i = 1).
+    pub repulsion_steps: u64,
+    /// Number of 0 -> 1 switches of delta_i.
+    pub repulsion_activations: u64,
+    /// Number of changes of the nearest colliding pursuer from one pursuer to another.
+    pub nearest_changes: u64,
+    /// Number of reversals of the sense of rotation about the target (sign changes of
+    /// sin(sigma); + is the paper's clockwise sense).
+    pub rotation_reversals: u64,
+    /// Number of sign changes of S_i.
+    pub sliding_sign_changes: u64,
+    /// Steps this pursuer was active.
+    pub steps: u64,
+    #[serde(skip)]
+    last_nearest: Option<u32>,
+    #[serde(skip)]
+    last_rotation: f64,
+    #[serde(skip)]
+    last_sliding_sign: f64,
+}
+
+impl Default for AgentMetrics {
+    fn default() -> Self {
+        Self {
+            min_distance: f64::INFINITY,
+            collision_time: None,
+            enclosed_since: None,
+            effort_l1: 0.0,
+            effort_l2: 0.0,
+            effort_excess: 0.0,
+            saturated_steps: 0,
+            repulsion_steps: 0,
+            repulsion_activations: 0,
+            nearest_changes: 0,
+            rotation_reversals: 0,
+            sliding_sign_changes: 0,
+            steps: 0,
+            last_nearest: None,
+            last_rotation: 0.0,
+            last_sliding_sign: 0.0,
+        }
+    }
+}
+
+/// What one step contributes to a pursuer's metrics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgentStep {
+    /// Applied lateral acceleration [m/s^2].
+    pub accel: f64,
+    /// Whether the law's demand exceeded a_max.
+    pub saturated: bool,
+    /// S_i [m/s].
+    pub sliding: f64,
+    /// The nearest colliding pursuer used by the law (None when delta_i = 0).
+    pub nearest: Option<u32>,
+    /// sigma_i at the start of the step [rad]; its sign is the sense of rotation.
+    pub bearing: f64,
+    /// |e_i| at the start of the step [m].
+    pub abs_range_error: f64,
+}
+
+/// Counts a sign change between `last` and `now`, ignoring exact zeros, and remembers `now`.
+fn sign_change(last: &mut f64, now: f64) -> bool {
+    if now == 0.0 {
+        return false;
+    }
+    let s = now.signum();
+    let changed = *last != 0.0 && s != *last;
+    *last = s;
+    changed
+}
+
+impl AgentMetrics {
+    /// Adds one step of length `dt` [s] that starts at time `t_start` [s].
+    pub fn record(
+        &mut self,
+        step: &AgentStep,
+        dt: f64,
+        t_start: f64,
+        orbit_accel: f64,
+        tolerance: f64,
+    ) {
+        let a = step.accel.abs();
+        self.effort_l1 += a * dt;
+        self.effort_l2 += a * a * dt;
+        self.effort_excess += (a - orbit_accel.abs()).max(0.0) * dt;
+        self.saturated_steps += u64::from(step.saturated);
+        if let Some(j) = step.nearest {
+            self.repulsion_steps += 1;
+            match self.last_nearest {
+                None => self.repulsion_activations += 1,
+                Some(k) if k != j => self.nearest_changes += 1,
+                Some(_) => {}
+            }
+        }
+        self.last_nearest = step.nearest;
+        // sigma in [-pi, pi): sin(sigma) has the sign of sigma, and is 0 at -pi.
+        let rotation = if step.bearing == -std::f64::consts::PI {
+            0.0
+        } else {
+            step.bearing
+        };
+        self.rotation_reversals += u64::from(sign_change(&mut self.last_rotation, rotation));
+        self.sliding_sign_changes +=
+            u64::from(sign_change(&mut self.last_sliding_sign, step.sliding));
+        if step.abs_range_error < tolerance {
+            self.enclosed_since.get_or_insert(t_start);
+        } else {
+            self.enclosed_since = None;
+        }
+        self.steps += 1;
+    }
+
+    /// Notes a separation of `distance` [m] to some pursuer at time `t` [s].
+    #[inline]
+    pub fn observe_distance(&mut self, distance: f64, t: f64, collision_radius: f64) {
+        self.min_distance = self.min_distance.min(distance);
+        if distance < collision_radius && self.collision_time.is_none() {
+            self.collision_time = Some(t);
+        }
+    }
+}
+
+/// Summary of one episode across its pursuers.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeSummary {
+    /// Simulated time [s].
+    pub duration: f64,
+    /// Number of pursuers.
+    pub pursuers: usize,
+    /// Collision radius used [m].
+    pub collision_radius: f64,
+    /// Enclosing tolerance used [m].
+    pub enclose_tolerance: f64,
+    /// Smallest pairwise distance over the episode [m].
+    pub min_distance: f64,
+    /// Whether any pair came closer than the collision radius.
+    pub collision: bool,
+    /// Time of the first collision [s].
+    pub first_collision_time: Option<f64>,
+    /// Number of pursuers involved in a collision.
+    pub colliding_pursuers: usize,
+    /// First time after which every pursuer stays within tolerance [s]; None if never.
+    pub time_to_enclose: Option<f64>,
+    /// Mean over pursuers of the integral of |a| [m/s].
+    pub mean_effort_l1: f64,
+    /// Mean over pursuers of the integral of a^2 [m^2/s^3].
+    pub mean_effort_l2: f64,
+    /// Mean over pursuers of the integral of (|a| - v^2/r_d)^+ [m/s].
+    pub mean_effort_excess: f64,
+    /// Fraction of pursuer-steps with the demand beyond a_max.
+    pub saturation_fraction: f64,
+    /// Fraction of pursuer-steps with the repulsive term active.
+    pub repulsion_fraction: f64,
+    /// Total 0 -> 1 switches of delta over all pursuers.
+    pub repulsion_activations: u64,
+    /// Total changes of nearest colliding pursuer.
+    pub nearest_changes: u64,
+    /// Total reversals of the sense of rotation.
+    pub rotation_reversals: u64,
+    /// Sign changes of S per pursuer per second [1/s].
+    pub sliding_sign_changes_per_second: f64,
+}
+
+/// Folds per-pursuer metrics into an episode summary.
+pub fn summarize(
+    agents: &[AgentMetrics],
+    duration: f64,
+    collision_radius: f64,
+    enclose_tolerance: f64,
+) -> EpisodeSummary {
+    let n = agents.len().max(1) as f64;
+    let steps: u64 = agents.iter().map(|a| a.steps).sum();
+    let per_step = |f: fn(&AgentMetrics) -> u64| {
+        if steps == 0 {
+            0.0
+        } else {
+            agents.iter().map(f).sum::<u64>() as f64 / steps as f64
+        }
+    };
+    let time_to_enclose = agents
+        .iter()
+        .try_fold(0.0f64, |acc, a| a.enclosed_since.map(|t| acc.max(t)));
+    EpisodeSummary {
+        duration,
+        pursuers: agents.len(),
+        collision_radius,
+        enclose_tolerance,
+        min_distance: agents
+            .iter()
+            .map(|a| a.min_distance)
+            .fold(f64::INFINITY, f64::min),
+        collision: agents.iter().any(|a| a.collision_time.is_some()),
+        first_collision_time: agents
+            .iter()
+            .filter_map(|a| a.collision_time)
+            .reduce(f64::min),
+        colliding_pursuers: agents.iter().filter(|a| a.collision_time.is_some()).count(),
+        time_to_enclose,
+        mean_effort_l1: agents.iter().map(|a| a.effort_l1).sum::<f64>() / n,
+        mean_effort_l2: agents.iter().map(|a| a.effort_l2).sum::<f64>() / n,
+        mean_effort_excess: agents.iter().map(|a| a.effort_excess).sum::<f64>() / n,
+        saturation_fraction: per_step(|a| a.saturated_steps),
+        repulsion_fraction: per_step(|a| a.repulsion_steps),
+        repulsion_activations: agents.iter().map(|a| a.repulsion_activations).sum(),
+        nearest_changes: agents.iter().map(|a| a.nearest_changes).sum(),
+        rotation_reversals: agents.iter().map(|a| a.rotation_reversals).sum(),
+        sliding_sign_changes_per_second: if duration > 0.0 {
+            agents.iter().map(|a| a.sliding_sign_changes).sum::<u64>() as f64 / n / duration
+        } else {
+            0.0
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn step(accel: f64, sliding: f64, nearest: Option<u32>, e: f64) -> AgentStep {
+        AgentStep {
+            accel,
+            saturated: accel.abs() >= 50.0,
+            sliding,
+            nearest,
+            bearing: 1.0,
+            abs_range_error: e,
+        }
+    }
+
+    #[test]
+    fn hand_built_sequence() {
+        let mut m = AgentMetrics::default();
+        let dt = 0.5;
+        let seq = [
+            step(-20.0, 1.0, None, 10.0),
+            step(50.0, -1.0, Some(2), 10.0),
+            step(-16.0, 1.0, Some(3), 1.0),
+            step(-16.0, 0.0, None, 1.0),
+            step(-16.0, -2.0, Some(3), 1.0),
+        ];
+        for (k, s) in seq.iter().enumerate() {
+            m.record(s, dt, dt * k as f64, -16.0, 2.0);
+        }
+        assert!((m.effort_l1 - 0.5 * (20.0 + 50.0 + 16.0 * 3.0)).abs() < 1e-12);
+        assert!((m.effort_l2 - 0.5 * (400.0 + 2500.0 + 256.0 * 3.0)).abs() < 1e-12);
+        assert!((m.effort_excess - 0.5 * (4.0 + 34.0)).abs() < 1e-12);
+        assert_eq!(m.saturated_steps, 1);
+        assert_eq!(
+            (
+                m.repulsion_steps,
+                m.repulsion_activations,
+                m.nearest_changes
+            ),
+            (3, 2, 1)
+        );
+        // S: + - + 0 - : the zero is skipped, so three changes.
+        assert_eq!(m.sliding_sign_changes, 3);
+        assert_eq!(m.enclosed_since, Some(1.0));
+        m.observe_distance(3.0, 2.0, 5.0);
+        m.observe_distance(1.0, 2.5, 5.0);
+        assert_eq!((m.min_distance, m.collision_time), (1.0, Some(2.0)));
+
+        let s = summarize(
+            &[
+                m,
+                AgentMetrics {
+                    enclosed_since: Some(2.0),
+                    ..Default::default()
+                },
+            ],
+            2.5,
+            5.0,
+            2.0,
+        );
+        assert_eq!(s.time_to_enclose, Some(2.0));
+        assert!(s.collision && s.colliding_pursuers == 1 && s.min_distance == 1.0);
+        let s = summarize(&[m, AgentMetrics::default()], 2.5, 5.0, 2.0);
+        assert_eq!(s.time_to_enclose, None);
+    }
+}

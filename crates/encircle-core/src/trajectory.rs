@@ -1,0 +1,143 @@
+//! A single recorded run: every state, command and sliding variable, for plots and analysis.
+//!
+//! [`simulate`] runs one environment of the batched engine under the analytic law and copies
+//! its buffers out after each step, so a recorded run and a batched run are the same physics.
+
+use crate::batch::{BatchConfig, BatchSim};
+use crate::error::{require_positive, EncircleError, Result};
+use crate::geometry::Relative;
+use crate::guidance::GuidanceParams;
+use crate::kinematics::{PursuerState, TargetState};
+use crate::metrics::{AgentMetrics, EpisodeSummary};
+use crate::neighbours::SearchMethod;
+
+/// Options of [`simulate`] besides the law's parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Physics step [s]. Default 0.01.
+    pub dt: f64,
+    /// Number of steps.
+    pub steps: usize,
+    /// Collision radius [m]. Default 5.
+    pub collision_radius: f64,
+    /// Enclosing tolerance on |e_i| [m]. Default 2.
+    pub enclose_tolerance: f64,
+    /// Neighbour search. Default auto.
+    pub search: SearchMethod,
+}
+
+impl SimOptions {
+    /// Defaults with the given step count.
+    pub fn steps(steps: usize) -> Self {
+        Self {
+            dt: 0.01,
+            steps,
+            collision_radius: 5.0,
+            enclose_tolerance: 2.0,
+            search: SearchMethod::Auto,
+        }
+    }
+}
+
+/// A recorded run of `steps` steps of n pursuers. Arrays are flat, row-major.
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    /// Number of pursuers.
+    pub n: usize,
+    /// Number of steps.
+    pub steps: usize,
+    /// Physics step [s].
+    pub dt: f64,
+    /// Desired radius r_d [m].
+    pub radius: f64,
+    /// The target at the start.
+    pub target: TargetState,
+    /// (steps + 1, n, 3): x [m], y [m], heading [rad] at each sample.
+    pub states: Vec<f64>,
+    /// (steps, n): applied lateral acceleration in each step [m/s^2].
+    pub accel: Vec<f64>,
+    /// (steps, n): S_i in each step [m/s].
+    pub sliding: Vec<f64>,
+    /// (steps, n): nearest colliding pursuer in each step, -1 for none.
+    pub nearest: Vec<i64>,
+    /// (steps + 1, n): e_i at each sample [m].
+    pub range_error: Vec<f64>,
+    /// (steps + 1, n): theta_iT at each sample [rad].
+    pub los_angle: Vec<f64>,
+    /// (steps + 1,): smallest pairwise distance at each sample [m].
+    pub min_distance: Vec<f64>,
+    /// Per-pursuer metrics at the end.
+    pub agents: Vec<AgentMetrics>,
+    /// Episode summary at the end.
+    pub summary: EpisodeSummary,
+}
+
+/// Runs the analytic law from `initial` for `options.steps` steps and records everything.
+pub fn simulate(
+    initial: &[PursuerState],
+    target: TargetState,
+    params: GuidanceParams,
+    options: SimOptions,
+) -> Result<Trajectory> {
+    require_positive("dt", options.dt)?;
+    if initial.is_empty() {
+        return Err(EncircleError::invalid(
+            "states",
+            "an empty array",
+            "needs at least one pursuer, shape (n, 3)",
+        ));
+    }
+    let n = initial.len();
+    let config = BatchConfig {
+        dt: options.dt,
+        collision_radius: options.collision_radius,
+        enclose_tolerance: options.enclose_tolerance,
+        search: options.search,
+        ..BatchConfig::analytic(1, n, params)
+    };
+    let mut sim = BatchSim::new(config)?;
+    sim.reset_env(0, initial, target)?;
+    let steps = options.steps;
+    let mut traj = Trajectory {
+        n,
+        steps,
+        dt: options.dt,
+        radius: params.radius,
+        target,
+        states: Vec::with_capacity((steps + 1) * n * 3),
+        accel: Vec::with_capacity(steps * n),
+        sliding: Vec::with_capacity(steps * n),
+        nearest: Vec::with_capacity(steps * n),
+        range_error: Vec::with_capacity((steps + 1) * n),
+        los_angle: Vec::with_capacity((steps + 1) * n),
+        min_distance: Vec::with_capacity(steps + 1),
+        agents: Vec::new(),
+        summary: sim.summary(0),
+    };
+    let cell = params.sensing_range.max(options.collision_radius);
+    let record_sample = |sim: &mut BatchSim, traj: &mut Trajectory| {
+        let world = sim.world(0);
+        let t = world.target();
+        for i in 0..n {
+            let s = world.state(i);
+            traj.states.extend_from_slice(&[s.x, s.y, s.heading]);
+            let rel = Relative::new(&s, &t);
+            traj.range_error.push(rel.range_error(params.radius));
+            traj.los_angle.push(rel.los);
+        }
+        traj.min_distance.push(sim.world_mut_min_distance(0, cell));
+    };
+    record_sample(&mut sim, &mut traj);
+    for _ in 0..steps {
+        sim.step(None, 1)?;
+        let world = sim.world(0);
+        traj.accel.extend_from_slice(world.accel());
+        traj.sliding.extend_from_slice(world.sliding());
+        traj.nearest
+            .extend(world.nearest().iter().map(|c| c.map_or(-1, i64::from)));
+        record_sample(&mut sim, &mut traj);
+    }
+    traj.agents = sim.world(0).metrics().to_vec();
+    traj.summary = sim.summary(0);
+    Ok(traj)
+}

@@ -1,0 +1,41 @@
+//! numpy arrays and Python tuples to engine types, checked once at the boundary.
+
+use encircle_core::error::{require_finite, EncircleError};
+use encircle_core::kinematics::{PursuerState, TargetState};
+use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
+
+use crate::error::PyEncircleResult;
+
+/// An (n, 3) array of [x, y, heading] rows as pursuer states; any array-like of numbers is
+/// accepted and converted to float64.
+pub fn states_from_array(
+    name: &str,
+    array: &PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+) -> PyEncircleResult<Vec<PursuerState>> {
+    let shape = array.shape();
+    if shape.len() != 2 || shape[1] != 3 || shape[0] == 0 {
+        return Err(EncircleError::ShapeMismatch {
+            name: name.into(),
+            expected: "(n, 3) with n >= 1: rows of [x, y, heading]".into(),
+            got: format!("{shape:?}").replace('[', "(").replace(']', ")"),
+        }
+        .into());
+    }
+    let view = array.as_array();
+    let flat: Vec<f64> = view.iter().copied().collect();
+    require_finite(name, &flat)?;
+    Ok(flat
+        .chunks_exact(3)
+        .map(|r| PursuerState {
+            x: r[0],
+            y: r[1],
+            heading: r[2],
+        })
+        .collect())
+}
+
+/// A stationary target at `(x, y)` [m].
+pub fn target_from_tuple(target: (f64, f64)) -> PyEncircleResult<TargetState> {
+    require_finite("target", &[target.0, target.1])?;
+    Ok(TargetState::at(target.0, target.1))
+}

@@ -1,0 +1,111 @@
+//! Module-level functions: the law and Algorithm 1 on one configuration, and a recorded run.
+
+use encircle_core::batch::{BatchConfig, BatchSim};
+use encircle_core::guidance::GuidanceParams;
+use encircle_core::kinematics::{PursuerState, TargetState};
+use encircle_core::trajectory::{simulate as core_simulate, SimOptions};
+use encircle_core::EncircleError;
+use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArrayLikeDyn};
+use pyo3::prelude::*;
+
+use crate::convert::{states_from_array, target_from_tuple};
+use crate::error::detached;
+use crate::params::PyGuidanceParams;
+use crate::trajectory::PyTrajectory;
+
+/// One environment reset to `states`, with the law evaluated at that instant.
+fn evaluated(
+    states: &[PursuerState],
+    target: TargetState,
+    params: GuidanceParams,
+) -> Result<BatchSim, EncircleError> {
+    let mut sim = BatchSim::new(BatchConfig::analytic(1, states.len(), params))?;
+    sim.reset_env(0, states, target)?;
+    sim.evaluate();
+    Ok(sim)
+}
+
+/// The saturated lateral acceleration [m/s^2] the law commands for each pursuer.
+///
+/// `states` is an (n, 3) array of [x, y, heading] rows (m, m, rad); `target` the target
+/// position [m].
+#[pyfunction]
+#[pyo3(signature = (states, params, target=(0.0, 0.0)), text_signature = "(states, params, target=(0.0, 0.0))")]
+pub fn guidance_accel<'py>(
+    py: Python<'py>,
+    states: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    params: &PyGuidanceParams,
+    target: (f64, f64),
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let states = states_from_array("states", &states)?;
+    let target = target_from_tuple(target)?;
+    let params = params.0;
+    let accel = detached(py, move || {
+        Ok(evaluated(&states, target, params)?
+            .world(0)
+            .law_accel()
+            .to_vec())
+    })?;
+    Ok(accel.into_pyarray(py))
+}
+
+/// The nearest colliding pursuer of each pursuer (Algorithm 1), -1 where there is none.
+///
+/// `sensing_range` r_s [m] must be finite and positive.
+#[pyfunction]
+#[pyo3(signature = (states, sensing_range, target=(0.0, 0.0)), text_signature = "(states, sensing_range, target=(0.0, 0.0))")]
+pub fn nearest_colliding<'py>(
+    py: Python<'py>,
+    states: PyArrayLikeDyn<'py, f64, AllowTypeChange>,
+    sensing_range: f64,
+    target: (f64, f64),
+) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let states = states_from_array("states", &states)?;
+    let target = target_from_tuple(target)?;
+    let params = GuidanceParams {
+        sensing_range,
+        ..GuidanceParams::default()
+    };
+    let nearest = detached(py, move || {
+        let sim = evaluated(&states, target, params)?;
+        Ok(sim
+            .world(0)
+            .nearest()
+            .iter()
+            .map(|c| c.map_or(-1, i64::from))
+            .collect::<Vec<i64>>())
+    })?;
+    Ok(nearest.into_pyarray(py))
+}
+
+/// Runs the analytic law for `steps` steps of `dt` [s] from `states` and records everything.
+///
+/// `collision_radius` [m] (default 5) and `enclose_tolerance` [m] (default 2) set the metrics.
+#[pyfunction]
+#[pyo3(
+    signature = (states, params, *, dt=0.01, steps, target=(0.0, 0.0), collision_radius=5.0, enclose_tolerance=2.0),
+    text_signature = "(states, params, *, dt=0.01, steps, target=(0.0, 0.0), collision_radius=5.0, enclose_tolerance=2.0)"
+)]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate(
+    py: Python<'_>,
+    states: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    params: &PyGuidanceParams,
+    dt: f64,
+    steps: usize,
+    target: (f64, f64),
+    collision_radius: f64,
+    enclose_tolerance: f64,
+) -> PyResult<PyTrajectory> {
+    let states = states_from_array("states", &states)?;
+    let target = target_from_tuple(target)?;
+    let params = params.0;
+    let options = SimOptions {
+        dt,
+        collision_radius,
+        enclose_tolerance,
+        ..SimOptions::steps(steps)
+    };
+    let traj = detached(py, move || core_simulate(&states, target, params, options))?;
+    PyTrajectory::new(py, traj)
+}

@@ -1,0 +1,30 @@
+//! `encircle._native`: the Python binding of encircle-core. It only converts types and
+//! arranges calls; the physics is all in the core crate.
+
+use pyo3::prelude::*;
+
+mod convert;
+mod error;
+mod functions;
+mod params;
+mod scenario;
+mod trajectory;
+
+#[pymodule]
+mod _native {
+    #[pymodule_export]
+    use crate::functions::{guidance_accel, nearest_colliding, simulate};
+    #[pymodule_export]
+    use crate::params::PyGuidanceParams;
+    #[pymodule_export]
+    use crate::scenario::PyScenario;
+    #[pymodule_export]
+    use crate::trajectory::PyTrajectory;
+
+    use pyo3::prelude::*;
+
+    #[pymodule_init]
+    fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
+        m.add("__version__", env!("CARGO_PKG_VERSION"))
+    }
+}

@@ -1,0 +1,160 @@
+//! `GuidanceParams`: the law's parameters as an immutable Python object.
+
+use encircle_core::guidance::GuidanceParams;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::error::PyEncircleError;
+
+/// Parameters of the paper's sliding-mode guidance law (keyword-only; SI units).
+///
+/// speed [m/s] = 40, radius r_d [m] = 100, k [m/s^2] = 10, lam [1/s] = 0.9, eta [m^2/s] = 70000,
+/// width Delta [m] = 100, sensing_range r_s [m] = 50, accel_max [m/s^2] = 50,
+/// boundary_layer phi [m/s] = 0 (the paper's sign(S)), avoidance = True.
+#[pyclass(name = "GuidanceParams", module = "encircle._native", frozen, eq)]
+#[derive(Clone, PartialEq)]
+pub struct PyGuidanceParams(pub GuidanceParams);
+
+#[pymethods]
+impl PyGuidanceParams {
+    #[new]
+    #[pyo3(signature = (*, speed=40.0, radius=100.0, k=10.0, lam=0.9, eta=70000.0, width=100.0, sensing_range=50.0, accel_max=50.0, boundary_layer=0.0, avoidance=true))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        speed: f64,
+        radius: f64,
+        k: f64,
+        lam: f64,
+        eta: f64,
+        width: f64,
+        sensing_range: f64,
+        accel_max: f64,
+        boundary_layer: f64,
+        avoidance: bool,
+    ) -> Result<Self, PyEncircleError> {
+        let p = GuidanceParams {
+            speed,
+            radius,
+            k,
+            lam,
+            eta,
+            width,
+            sensing_range,
+            accel_max,
+            boundary_layer,
+            avoidance,
+        };
+        p.validate()?;
+        Ok(Self(p))
+    }
+
+    /// Common speed v [m/s].
+    #[getter]
+    fn speed(&self) -> f64 {
+        self.0.speed
+    }
+    /// Desired radius r_d [m].
+    #[getter]
+    fn radius(&self) -> f64 {
+        self.0.radius
+    }
+    /// Reaching gain K [m/s^2].
+    #[getter]
+    fn k(&self) -> f64 {
+        self.0.k
+    }
+    /// Sliding-surface slope lambda [1/s].
+    #[getter]
+    fn lam(&self) -> f64 {
+        self.0.lam
+    }
+    /// Repulsive height eta [m^2/s].
+    #[getter]
+    fn eta(&self) -> f64 {
+        self.0.eta
+    }
+    /// Repulsive width Delta [m].
+    #[getter]
+    fn width(&self) -> f64 {
+        self.0.width
+    }
+    /// Sensing range r_s [m].
+    #[getter]
+    fn sensing_range(&self) -> f64 {
+        self.0.sensing_range
+    }
+    /// Saturation a_max [m/s^2].
+    #[getter]
+    fn accel_max(&self) -> f64 {
+        self.0.accel_max
+    }
+    /// Boundary-layer width phi [m/s]; 0 is sign(S).
+    #[getter]
+    fn boundary_layer(&self) -> f64 {
+        self.0.boundary_layer
+    }
+    /// Whether the repulsive term acts.
+    #[getter]
+    fn avoidance(&self) -> bool {
+        self.0.avoidance
+    }
+
+    /// The paper's sufficient reaching gain (eta v / Delta^2)(1 - r_s^2 / Delta^2) [m/s^2].
+    fn sufficient_gain(&self) -> f64 {
+        self.0.sufficient_gain()
+    }
+
+    /// The lateral acceleration of the steady clockwise orbit, -v^2 / r_d [m/s^2].
+    fn orbit_accel(&self) -> f64 {
+        self.0.orbit_accel()
+    }
+
+    /// The parameters as a dict of keyword arguments.
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let p = &self.0;
+        let d = PyDict::new(py);
+        d.set_item("speed", p.speed)?;
+        d.set_item("radius", p.radius)?;
+        d.set_item("k", p.k)?;
+        d.set_item("lam", p.lam)?;
+        d.set_item("eta", p.eta)?;
+        d.set_item("width", p.width)?;
+        d.set_item("sensing_range", p.sensing_range)?;
+        d.set_item("accel_max", p.accel_max)?;
+        d.set_item("boundary_layer", p.boundary_layer)?;
+        d.set_item("avoidance", p.avoidance)?;
+        Ok(d)
+    }
+
+    /// A copy with some fields replaced (same keywords as the constructor).
+    #[pyo3(signature = (**changes))]
+    fn replace(&self, py: Python<'_>, changes: Option<&Bound<'_, PyDict>>) -> PyResult<Py<PyAny>> {
+        let kwargs = self.to_dict(py)?;
+        if let Some(changes) = changes {
+            for (key, value) in changes.iter() {
+                if !kwargs.contains(&key)? {
+                    return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+                        "GuidanceParams.replace() got an unexpected keyword argument {}",
+                        key.repr()?
+                    )));
+                }
+                kwargs.set_item(key, value)?;
+            }
+        }
+        Ok(py.get_type::<Self>().call((), Some(&kwargs))?.unbind())
+    }
+
+    /// Pickling: `__new__` takes the same keywords as the constructor.
+    fn __getnewargs_ex__<'py>(&self, py: Python<'py>) -> PyResult<((), Bound<'py, PyDict>)> {
+        Ok(((), self.to_dict(py)?))
+    }
+
+    fn __repr__(&self) -> String {
+        let p = &self.0;
+        format!(
+            "GuidanceParams(speed={:?}, radius={:?}, k={:?}, lam={:?}, eta={:?}, width={:?}, sensing_range={:?}, accel_max={:?}, boundary_layer={:?}, avoidance={})",
+            p.speed, p.radius, p.k, p.lam, p.eta, p.width, p.sensing_range, p.accel_max, p.boundary_layer,
+            if p.avoidance { "True" } else { "False" }
+        )
+    }
+}

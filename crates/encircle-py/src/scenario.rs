@@ -1,0 +1,144 @@
+//! `Scenario`: built-in and TOML scenarios.
+
+use encircle_core::scenario::{Scenario, BUILTIN};
+use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
+use pyo3::prelude::*;
+
+use crate::error::{detached, PyEncircleError};
+use crate::params::PyGuidanceParams;
+use crate::trajectory::PyTrajectory;
+
+/// A scenario: initial conditions, target, guidance parameters, duration [s] and dt [s].
+///
+/// `Scenario(name_or_path)` takes a built-in name (`Scenario.builtin_names()`) or a path to a
+/// TOML file; `Scenario.from_toml(text)` parses TOML text.
+#[pyclass(name = "Scenario", module = "encircle._native", frozen)]
+#[derive(Clone)]
+pub struct PyScenario(pub Scenario);
+
+#[pymethods]
+impl PyScenario {
+    #[new]
+    fn new(name_or_path: &str) -> Result<Self, PyEncircleError> {
+        Ok(Self(Scenario::load(name_or_path)?))
+    }
+
+    /// Parses TOML text; `origin` names it in error messages.
+    #[staticmethod]
+    #[pyo3(signature = (text, origin="<string>"))]
+    fn from_toml(text: &str, origin: &str) -> Result<Self, PyEncircleError> {
+        Ok(Self(Scenario::from_toml(text, origin)?))
+    }
+
+    /// Names of the built-in scenarios.
+    #[staticmethod]
+    fn builtin_names() -> Vec<&'static str> {
+        BUILTIN.to_vec()
+    }
+
+    #[getter]
+    fn name(&self) -> &str {
+        &self.0.name
+    }
+    #[getter]
+    fn description(&self) -> &str {
+        &self.0.description
+    }
+    /// Simulated time [s].
+    #[getter]
+    fn duration(&self) -> f64 {
+        self.0.duration
+    }
+    /// Physics step [s].
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.0.dt
+    }
+    /// Target position [m].
+    #[getter]
+    fn target(&self) -> (f64, f64) {
+        (self.0.target.x, self.0.target.y)
+    }
+    #[getter]
+    fn params(&self) -> PyGuidanceParams {
+        PyGuidanceParams(self.0.params)
+    }
+    #[getter]
+    fn n_pursuers(&self) -> usize {
+        self.0.num_pursuers()
+    }
+    /// Whether initial states depend on the seed.
+    #[getter]
+    fn is_random(&self) -> bool {
+        matches!(
+            self.0.layout,
+            encircle_core::scenario::Layout::RandomAnnulus(_)
+        )
+    }
+
+    /// The same scenario with other guidance parameters.
+    fn with_params(&self, params: &PyGuidanceParams) -> Self {
+        Self(Scenario {
+            params: params.0,
+            ..self.0.clone()
+        })
+    }
+
+    /// The same scenario with `n` pursuers (random layouts only; fixed ones must match).
+    fn with_n_pursuers(&self, n: usize) -> Result<Self, PyEncircleError> {
+        Ok(Self(self.0.clone().with_num_pursuers(n)?))
+    }
+
+    /// Initial states for `seed`, an (n, 3) array of [x, y, heading] (m, m, rad).
+    #[pyo3(signature = (seed=0))]
+    fn initial_states<'py>(
+        &self,
+        py: Python<'py>,
+        seed: u64,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let states = self.0.initial_states(seed);
+        let flat: Vec<f64> = states.iter().flat_map(|s| [s.x, s.y, s.heading]).collect();
+        flat.into_pyarray(py).reshape([states.len(), 3])
+    }
+
+    /// Runs the scenario under the analytic law for its duration and step, or `duration` [s]
+    /// and `dt` [s] when given.
+    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=5.0, enclose_tolerance=2.0))]
+    fn run(
+        &self,
+        py: Python<'_>,
+        seed: u64,
+        duration: Option<f64>,
+        dt: Option<f64>,
+        collision_radius: f64,
+        enclose_tolerance: f64,
+    ) -> PyResult<PyTrajectory> {
+        use encircle_core::error::require_positive;
+        use encircle_core::trajectory::{simulate, SimOptions};
+        let s = self.0.clone();
+        let duration = duration.unwrap_or(s.duration);
+        let dt = dt.unwrap_or(s.dt);
+        require_positive("duration", duration).map_err(PyEncircleError)?;
+        require_positive("dt", dt).map_err(PyEncircleError)?;
+        let steps = (duration / dt).round() as usize;
+        let options = SimOptions {
+            dt,
+            collision_radius,
+            enclose_tolerance,
+            ..SimOptions::steps(steps)
+        };
+        let traj = detached(py, move || {
+            simulate(&s.initial_states(seed), s.target, s.params, options)
+        })?;
+        PyTrajectory::new(py, traj)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Scenario({:?}, n_pursuers={}, duration={})",
+            self.0.name,
+            self.0.num_pursuers(),
+            self.0.duration
+        )
+    }
+}

@@ -1,0 +1,112 @@
+//! `Trajectory`: a recorded run as numpy arrays.
+
+use encircle_core::trajectory::Trajectory;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods};
+use pyo3::prelude::*;
+
+/// A recorded run. Arrays are created once and shared (not copied) on attribute access.
+///
+/// states (steps+1, n, 3) [m, m, rad]; accel (steps, n) [m/s^2] applied in each step;
+/// sliding (steps, n) S_i [m/s]; nearest (steps, n) int64, -1 for none; range_error
+/// (steps+1, n) e_i [m]; los_angle (steps+1, n) theta_iT [rad]; min_distance (steps+1,) [m];
+/// times (steps+1,) [s]; target (2,) [m].
+#[pyclass(name = "Trajectory", module = "encircle._native", frozen)]
+pub struct PyTrajectory {
+    #[pyo3(get)]
+    states: Py<PyArray3<f64>>,
+    #[pyo3(get)]
+    accel: Py<PyArray2<f64>>,
+    #[pyo3(get)]
+    sliding: Py<PyArray2<f64>>,
+    #[pyo3(get)]
+    nearest: Py<PyArray2<i64>>,
+    #[pyo3(get)]
+    range_error: Py<PyArray2<f64>>,
+    #[pyo3(get)]
+    los_angle: Py<PyArray2<f64>>,
+    #[pyo3(get)]
+    min_distance: Py<PyArray1<f64>>,
+    #[pyo3(get)]
+    times: Py<PyArray1<f64>>,
+    #[pyo3(get)]
+    target: Py<PyArray1<f64>>,
+    /// Physics step [s].
+    #[pyo3(get)]
+    dt: f64,
+    /// Desired radius r_d [m].
+    #[pyo3(get)]
+    radius: f64,
+    /// Number of pursuers.
+    #[pyo3(get)]
+    n: usize,
+    /// Number of steps.
+    #[pyo3(get)]
+    steps: usize,
+    summary_json: String,
+    agents_json: String,
+}
+
+impl PyTrajectory {
+    pub fn new(py: Python<'_>, traj: Trajectory) -> PyResult<Self> {
+        let (n, steps) = (traj.n, traj.steps);
+        let summary_json = to_json(&traj.summary);
+        let agents_json = to_json(&traj.agents);
+        let times: Vec<f64> = (0..=steps).map(|k| k as f64 * traj.dt).collect();
+        Ok(Self {
+            states: traj
+                .states
+                .into_pyarray(py)
+                .reshape([steps + 1, n, 3])?
+                .unbind(),
+            accel: traj.accel.into_pyarray(py).reshape([steps, n])?.unbind(),
+            sliding: traj.sliding.into_pyarray(py).reshape([steps, n])?.unbind(),
+            nearest: traj.nearest.into_pyarray(py).reshape([steps, n])?.unbind(),
+            range_error: traj
+                .range_error
+                .into_pyarray(py)
+                .reshape([steps + 1, n])?
+                .unbind(),
+            los_angle: traj
+                .los_angle
+                .into_pyarray(py)
+                .reshape([steps + 1, n])?
+                .unbind(),
+            min_distance: traj.min_distance.into_pyarray(py).unbind(),
+            times: times.into_pyarray(py).unbind(),
+            target: vec![traj.target.x, traj.target.y].into_pyarray(py).unbind(),
+            dt: traj.dt,
+            radius: traj.radius,
+            n,
+            steps,
+            summary_json,
+            agents_json,
+        })
+    }
+}
+
+/// Engine metrics as JSON; non-finite numbers (an unreached minimum distance) become null.
+fn to_json<T: serde::Serialize>(value: &T) -> String {
+    serde_json::to_string(value).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+}
+
+#[pymethods]
+impl PyTrajectory {
+    /// The episode metrics as a dict (see the docs for each field; SI units).
+    fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        py.import("json")?
+            .call_method1("loads", (&self.summary_json,))
+    }
+
+    /// The per-pursuer metrics as a list of dicts.
+    fn agent_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        py.import("json")?
+            .call_method1("loads", (&self.agents_json,))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Trajectory(n={}, steps={}, dt={})",
+            self.n, self.steps, self.dt
+        )
+    }
+}

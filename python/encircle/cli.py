@@ -1,0 +1,236 @@
+"""The ``encircle`` command line: run a scenario, or reproduce the paper's figures.
+
+``encircle run SCENARIO`` runs one scenario (a built-in name or a TOML file) under the
+sliding-mode law, prints its metrics and writes ``metrics.json`` and a figure (and a GIF with
+``--gif``). ``encircle reproduce`` does that for the four paper scenarios, with a progress bar.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import encircle
+
+PAPER_SCENARIOS = ("paper-six", "paper-join", "swarm-10", "swarm-20")
+# The paper's Fig. 2 shows the joining scenario at these instants [s].
+JOIN_SNAPSHOT_TIMES = (0.0, 15.0, 35.0)
+
+
+def _law_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The guidance parameters the user changed on the command line."""
+    changes: dict[str, Any] = {}
+    for name in ("k", "boundary_layer", "accel_max"):
+        value = getattr(args, name)
+        if value is not None:
+            changes[name] = value
+    if args.no_avoidance:
+        changes["avoidance"] = False
+    return changes
+
+
+def format_metrics(metrics: dict[str, Any]) -> str:
+    """The metrics as an aligned two-column table for the terminal."""
+    width = max(len(k) for k in metrics)
+    lines = []
+    for key, value in metrics.items():
+        if isinstance(value, float):
+            text = f"{value:.4g}"
+        elif value is None:
+            text = "-"
+        else:
+            text = str(value)
+        lines.append(f"{key:<{width}}  {text}")
+    return "\n".join(lines)
+
+
+def run_scenario(
+    scenario: encircle.Scenario,
+    out: Path,
+    *,
+    seed: int = 0,
+    duration: float | None = None,
+    dt: float | None = None,
+    collision_radius: float = 5.0,
+    enclose_tolerance: float = 2.0,
+    gif: bool = False,
+    mp4: bool = False,
+) -> tuple[dict[str, Any], list[Path]]:
+    """Runs `scenario`, writes its metrics, figures and animations below `out`.
+
+    Returns the metrics (with the initial and final clockwise orderings added) and the files.
+    """
+    from encircle import plotting
+
+    traj = scenario.run(
+        seed=seed,
+        duration=duration,
+        dt=dt,
+        collision_radius=collision_radius,
+        enclose_tolerance=enclose_tolerance,
+    )
+    metrics = traj.metrics()
+    metrics["scenario"] = scenario.name
+    metrics["seed"] = seed
+    metrics["dt"] = traj.dt
+    metrics["params"] = scenario.params.to_dict()
+    metrics["initial_order"] = plotting.format_order(plotting.clockwise_order(traj, 0))
+    metrics["final_order"] = plotting.format_order(plotting.clockwise_order(traj, traj.steps))
+    # Steady-state lateral acceleration: the mean over the last 5 s, all pursuers [m/s^2].
+    tail = max(1, round(5.0 / traj.dt))
+    metrics["steady_accel"] = float(traj.accel[-tail:].mean())
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = [out / "metrics.json"]
+    written[0].write_text(json.dumps(_json_safe(metrics), indent=2) + "\n")
+    title = f"{scenario.name}: {scenario.description}"
+    written.append(out / "overview.png")
+    plotting.plot_overview(traj, collision_radius=collision_radius, path=written[-1], title=title)
+    if scenario.name == "paper-join":
+        written.append(out / "snapshots.png")
+        plotting.plot_snapshots(traj, times=JOIN_SNAPSHOT_TIMES, path=written[-1], title=title)
+    for enabled, suffix in ((gif, "gif"), (mp4, "mp4")):
+        if enabled:
+            written.append(out / f"{scenario.name}.{suffix}")
+            plotting.animate(traj, written[-1], collision_radius=collision_radius)
+    return metrics, written
+
+
+def _json_safe(value: Any) -> Any:
+    """JSON has no infinity: an unreached minimum distance is written as null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    return value
+
+
+def _add_run_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    parser.add_argument("--seed", type=int, default=0, help="seed of random scenarios")
+    parser.add_argument("--gif", action="store_true", help="also write an animated GIF")
+    parser.add_argument("--mp4", action="store_true", help="also write an MP4 (needs ffmpeg)")
+    parser.add_argument("--collision-radius", type=float, default=5.0, help="[m], default 5")
+    parser.add_argument(
+        "--enclose-tolerance", type=float, default=2.0, help="|e_i| tolerance [m], default 2"
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="encircle", description="Self-organizing multi-agent target enclosing."
+    )
+    parser.add_argument("--version", action="version", version=encircle.__version__)
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    run = commands.add_parser("run", help="run one scenario, print metrics, write a figure")
+    run.add_argument(
+        "scenario", help=f"built-in ({', '.join(encircle.Scenario.builtin_names())}) or a TOML file"
+    )
+    _add_run_options(run)
+    run.add_argument("--duration", type=float, help="simulated time [s] (scenario's default)")
+    run.add_argument("--dt", type=float, help="physics step [s] (scenario's default)")
+    run.add_argument("--n-pursuers", type=int, help="number of pursuers (random scenarios)")
+    run.add_argument("--k", type=float, help="reaching gain K [m/s^2]")
+    run.add_argument("--boundary-layer", type=float, help="boundary layer phi [m/s]; 0 = sign")
+    run.add_argument("--accel-max", type=float, help="saturation a_max [m/s^2]")
+    run.add_argument("--no-avoidance", action="store_true", help="switch the repulsion off")
+
+    reproduce = commands.add_parser("reproduce", help="the four paper scenarios, all outputs")
+    _add_run_options(reproduce)
+    reproduce.set_defaults(gif=True)
+    reproduce.add_argument("--no-gif", dest="gif", action="store_false", help="skip the GIFs")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            scenario = encircle.Scenario(args.scenario)
+            if args.n_pursuers is not None:
+                scenario = scenario.with_n_pursuers(args.n_pursuers)
+            changes = _law_overrides(args)
+            if changes:
+                scenario = scenario.with_params(scenario.params.replace(**changes))
+            metrics, written = run_scenario(
+                scenario,
+                args.out / scenario.name,
+                seed=args.seed,
+                duration=args.duration,
+                dt=args.dt,
+                collision_radius=args.collision_radius,
+                enclose_tolerance=args.enclose_tolerance,
+                gif=args.gif,
+                mp4=args.mp4,
+            )
+            print(format_metrics({k: v for k, v in metrics.items() if k != "params"}))
+        else:
+            written = reproduce(args)
+    except encircle.EncircleError as err:
+        print(f"encircle: error: {err}", file=sys.stderr)
+        return 2
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def reproduce(args: argparse.Namespace) -> list[Path]:
+    """Runs the four paper scenarios and writes a summary table next to their outputs."""
+    from tqdm import tqdm
+
+    written: list[Path] = []
+    rows = []
+    for name in tqdm(PAPER_SCENARIOS, desc="paper scenarios", unit="scenario"):
+        metrics, files = run_scenario(
+            encircle.Scenario(name),
+            args.out / name,
+            seed=args.seed,
+            collision_radius=args.collision_radius,
+            enclose_tolerance=args.enclose_tolerance,
+            gif=args.gif,
+            mp4=args.mp4,
+        )
+        rows.append(metrics)
+        written += files
+    table = args.out / "summary.md"
+    table.write_text(summary_table(rows))
+    written.append(table)
+    print(table.read_text())
+    return written
+
+
+def summary_table(rows: list[dict[str, Any]]) -> str:
+    """A markdown table of the headline metrics of several runs."""
+    columns = [
+        ("scenario", "scenario", "{}"),
+        ("collision", "collision", "{}"),
+        ("min_distance", "min distance [m]", "{:.2f}"),
+        ("time_to_enclose", "time to enclose [s]", "{:.2f}"),
+        ("steady_accel", "steady a [m/s^2]", "{:.2f}"),
+        ("saturation_fraction", "saturated", "{:.3f}"),
+        ("repulsion_activations", "repulsion on", "{}"),
+        ("rotation_reversals", "reversals", "{}"),
+        ("sliding_sign_changes_per_second", "S sign changes [1/s]", "{:.1f}"),
+        ("initial_order", "initial order", "{}"),
+        ("final_order", "final order", "{}"),
+    ]
+    head = "| " + " | ".join(title for _, title, _ in columns) + " |"
+    rule = "|" + "|".join("---" for _ in columns) + "|"
+    body = []
+    for row in rows:
+        cells = []
+        for key, _, fmt in columns:
+            value = row.get(key)
+            cells.append("-" if value is None else fmt.format(value))
+        body.append("| " + " | ".join(cells) + " |")
+    return "\n".join([head, rule, *body]) + "\n"
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

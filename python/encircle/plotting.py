@@ -1,0 +1,680 @@
+"""Figures and animations of target-enclosing runs, laid out like the paper's.
+
+Everything here reads a finished trajectory produced by the engine and only derives plotting
+quantities from it (wrapped angular spacings, pairwise distances for colouring); no dynamics are
+recomputed. Figures are built on ``matplotlib.figure.Figure`` with an Agg canvas attached
+directly, so importing or calling this module never touches pyplot's global backend state and
+works on machines without a display.
+
+Conventions: pursuer index ``i`` is labelled ``P{i+1}``, and keeps one colour in every panel.
+Angles are in rad, distances in m, times in s, accelerations in m/s^2.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import shutil
+import subprocess
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.gridspec import SubplotSpec
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle
+from PIL import Image
+
+__all__ = [
+    "TrajectoryLike",
+    "animate",
+    "clockwise_order",
+    "format_order",
+    "plot_overview",
+    "plot_snapshots",
+    "same_cycle",
+]
+
+PathLike = str | os.PathLike[str]
+Colour = str | tuple[float, float, float, float]
+
+DPI = 120
+# Beyond a few thousand points per line a 1-2k pixel wide axis cannot show more detail, and
+# drawing 20 pursuers x 10^5 samples would take tens of seconds.
+MAX_PLOT_POINTS = 4000
+MAX_FRAMES = 600
+MAX_PAIR_LEGEND = 16
+ANIMATION_DPI = 80
+_LINESTYLES = ("-", "--", ":", "-.")
+
+
+class TrajectoryLike(Protocol):
+    """What the plotting functions read from a trajectory such as ``encircle.Trajectory``.
+
+    T steps, n pursuers. Only these attributes are used; any object that has them will do.
+    """
+
+    states: np.ndarray  # (T+1, n, 3): x [m], y [m], heading chi [rad]
+    times: np.ndarray  # (T+1,) [s]
+    accel: np.ndarray  # (T, n) lateral acceleration held during step k [m/s^2]
+    sliding: np.ndarray  # (T, n) sliding variable S_i [m/s]
+    nearest: np.ndarray  # (T, n) index of the nearest colliding pursuer, -1 if none
+    range_error: np.ndarray  # (T+1, n) e_i = r_iT - r_d [m]
+    los_angle: np.ndarray  # (T+1, n) theta_iT [rad]
+    min_distance: np.ndarray  # (T+1,) minimum pairwise distance [m]
+    target: np.ndarray  # (2,) [m]
+    radius: float  # r_d [m]
+
+
+def clockwise_order(traj: TrajectoryLike, k: int) -> list[int]:
+    """Pursuer indices in clockwise order about the target at sample ``k``.
+
+    Clockwise means decreasing line-of-sight angle. The order is a cycle, so it is rotated to
+    start at pursuer P2 (index 1) when there are at least two pursuers, which is how the paper
+    writes its orderings (e.g. ``P2-P1-P3-P4-P5-P6``). Angles need not be wrapped. Compare two
+    orders with :func:`same_cycle`.
+    """
+    theta = np.mod(np.asarray(traj.los_angle, dtype=float)[k], 2.0 * np.pi)
+    order = [int(i) for i in np.argsort(-theta, kind="stable")]
+    if len(order) < 2:
+        return order
+    start = order.index(1)
+    return order[start:] + order[:start]
+
+
+def same_cycle(a: Sequence[int], b: Sequence[int]) -> bool:
+    """Whether ``b`` is a rotation of ``a`` (same cyclic order, same direction)."""
+    a, b = list(a), list(b)
+    if len(a) != len(b):
+        return False
+    if not a:
+        return True
+    if a[0] not in b:
+        return False
+    start = b.index(a[0])
+    return b[start:] + b[:start] == a
+
+
+def format_order(order: Sequence[int]) -> str:
+    """An order as the paper writes it, e.g. ``P2-P1-P3``."""
+    return "-".join(_label(i) for i in order)
+
+
+def plot_overview(
+    traj: TrajectoryLike,
+    *,
+    collision_radius: float,
+    path: PathLike | None = None,
+    title: str | None = None,
+) -> Figure:
+    """Four-panel summary of a run, like the paper's six-pursuer figure.
+
+    (a) trajectories, (b) range errors e_i and sliding variables S_i, (c) lateral accelerations,
+    (d) minimum inter-pursuer distance with ``collision_radius`` [m] dashed, and the angular
+    spacing psi_ij of every pair in which P_j was ever the nearest colliding pursuer of P_i.
+    The figure has six axes: (b) and (d) are each split into two stacked axes.
+    """
+    run = _load(traj)
+    n = run.states.shape[1]
+    colours = _colours(n)
+    fig = _new_figure((13.0, 9.0))
+    outer = fig.add_gridspec(2, 2)
+    ax_traj = fig.add_subplot(outer[0, 0])
+    ax_err, ax_slide = _stacked_pair(fig, outer[0, 1])
+    ax_acc = fig.add_subplot(outer[1, 0])
+    ax_dist, ax_psi = _stacked_pair(fig, outer[1, 1])
+
+    _draw_trajectories(ax_traj, run, colours)
+    heading = "(a) Trajectories"
+    if n <= 10:
+        # Longer orders do not fit on one line above the panel.
+        heading += (
+            f"\nclockwise: start {format_order(clockwise_order(run, 0))},"
+            f" end {format_order(clockwise_order(run, -1))}"
+        )
+    ax_traj.set_title(heading)
+
+    t_step = run.times[:-1]
+    _plot_series(ax_err, run.times, run.range_error, colours)
+    ax_err.axhline(0.0, color="0.6", lw=0.8, zorder=0)
+    ax_err.set_ylabel("$e_i$ [m]")
+    ax_err.set_title("(b) Error variables and sliding manifold")
+    _plot_series(ax_slide, t_step, run.sliding, colours)
+    ax_slide.axhline(0.0, color="0.6", lw=0.8, zorder=0)
+    ax_slide.set_ylabel("$S_i$ [m/s]")
+    ax_slide.set_xlabel("time [s]")
+
+    _plot_series(ax_acc, t_step, run.accel, colours)
+    ax_acc.set_ylabel("$a_i$ [m/s$^2$]")
+    ax_acc.set_xlabel("time [s]")
+    ax_acc.set_title("(c) Lateral accelerations")
+
+    _plot_series(ax_dist, run.times, run.min_distance[:, None], ["k"])
+    ax_dist.axhline(
+        collision_radius,
+        color="k",
+        ls="--",
+        lw=1.0,
+        label=f"collision radius {collision_radius:g} m",
+    )
+    ax_dist.legend(loc="best", fontsize=8)
+    ax_dist.set_ylim(bottom=0.0)
+    ax_dist.set_ylabel("$r_{ij}^{\\min}$ [m]")
+    ax_dist.set_title("(d) Inter-pursuer distances and angular spacings")
+    _draw_spacings(ax_psi, run, colours)
+    ax_psi.set_xlabel("time [s]")
+
+    for ax in (ax_err, ax_slide, ax_acc, ax_dist, ax_psi):
+        ax.set_xlim(run.times[0], run.times[-1])
+        ax.grid(True, alpha=0.3)
+    for ax in (ax_err, ax_dist):
+        ax.tick_params(labelbottom=False)
+
+    handles = [
+        *_pursuer_handles(colours),
+        Line2D([], [], ls="none", marker="s", mfc="none", mec="k", label="start"),
+        Line2D([], [], ls="none", marker="o", color="k", label="end"),
+        Line2D([], [], ls="none", marker="x", color="k", mew=2, label="target"),
+        Line2D([], [], ls="--", color="k", lw=1, label="$r_d$ circle"),
+    ]
+    fig.legend(handles=handles, loc="outside right upper", fontsize=9)
+    if title:
+        fig.suptitle(title)
+    _save(fig, path)
+    return fig
+
+
+def plot_snapshots(
+    traj: TrajectoryLike,
+    *,
+    times: Sequence[float] = (0.0, 15.0, 35.0),
+    path: PathLike | None = None,
+    title: str | None = None,
+) -> Figure:
+    """One panel per requested time [s]: paths so far, positions, headings, target, r_d circle.
+
+    Like the paper's "two pursuers joining the enclosing formation" figure. Each time is shown
+    at the nearest sample; times past the end of the run show the last sample. All panels share
+    the same limits so that they can be compared.
+    """
+    run = _load(traj)
+    if len(times) == 0:
+        raise ValueError("plot_snapshots needs at least one time")
+    n = run.states.shape[1]
+    colours = _colours(n)
+    ncols = min(len(times), 3)
+    nrows = -(-len(times) // ncols)
+    fig = _new_figure((4.3 * ncols + 1.2, 4.3 * nrows))
+    grid = fig.add_gridspec(nrows, ncols)
+    xlim, ylim = _square_limits(run)
+    arrow = 0.07 * (xlim[1] - xlim[0])
+    for panel, t in enumerate(times):
+        ax = fig.add_subplot(grid[panel // ncols, panel % ncols])
+        k = int(np.abs(run.times - t).argmin())
+        _draw_scene(ax, run)
+        pos = run.states[k]
+        for i in range(n):
+            ax.plot(run.states[: k + 1, i, 0], run.states[: k + 1, i, 1], color=colours[i], lw=1)
+            ax.plot(*run.states[0, i, :2], marker="s", mfc="none", mec=colours[i], ms=6)
+            # To the left of the heading: clear of the arrow ahead and the trail behind, and
+            # outside the circle for a pursuer orbiting clockwise.
+            side = -np.sin(pos[i, 2]), np.cos(pos[i, 2])
+            ax.annotate(
+                _label(i),
+                tuple(pos[i, :2]),
+                xytext=(7 * side[0], 7 * side[1]),
+                textcoords="offset points",
+                ha="left" if side[0] > 0 else "right",
+                va="bottom" if side[1] > 0 else "top",
+                fontsize=8,
+                color=colours[i],
+            )
+        ax.scatter(pos[:, 0], pos[:, 1], c=colours, s=40, edgecolors="k", linewidths=0.5, zorder=3)
+        ax.quiver(
+            pos[:, 0],
+            pos[:, 1],
+            arrow * np.cos(pos[:, 2]),
+            arrow * np.sin(pos[:, 2]),
+            color=colours,
+            angles="xy",
+            scale_units="xy",
+            scale=1.0,
+            width=0.006,
+            zorder=4,
+        )
+        ax.set_xlim(xlim)
+        ax.set_ylim(ylim)
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {run.times[k]:.1f} s")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.grid(True, alpha=0.3)
+    fig.legend(handles=_pursuer_handles(colours), loc="outside right upper", fontsize=9)
+    if title:
+        fig.suptitle(title)
+    _save(fig, path)
+    return fig
+
+
+def animate(
+    traj: TrajectoryLike,
+    path: PathLike,
+    *,
+    fps: float = 20,
+    duration: float | None = None,
+    collision_radius: float | None = None,
+    trail_seconds: float = 5.0,
+) -> PathLike:
+    """Write an animation of the run to ``path`` (``.gif``, or ``.mp4`` if ffmpeg is installed).
+
+    By default one second of animation shows one second of simulated time; with ``duration``
+    [s] the whole run is squeezed into that long. At most ``MAX_FRAMES`` frames are drawn, so
+    long runs play at a lower frame rate rather than faster. Each pursuer leaves a trail of the
+    last ``trail_seconds`` [s]. With ``collision_radius`` [m] each pursuer carries a disc of half
+    that radius, so two discs touch exactly at a collision, and a disc gets a black rim while
+    its pursuer is in one.
+    Returns ``path``.
+    """
+    run = _load(traj)
+    suffix = Path(path).suffix.lower()
+    write: Callable[[Iterable[np.ndarray], float], None]
+    if suffix == ".gif":
+        write = functools.partial(_write_gif, path=path)
+    elif suffix == ".mp4":
+        ffmpeg = shutil.which("ffmpeg")
+        if ffmpeg is None:
+            raise RuntimeError(
+                "writing .mp4 needs the ffmpeg executable, which is not on PATH; "
+                "install ffmpeg or ask for a .gif instead"
+            )
+        write = functools.partial(_write_mp4, path=path, ffmpeg=ffmpeg)
+    else:
+        raise ValueError(f"animation path must end in .gif or .mp4, got {str(path)!r}")
+    if fps <= 0:
+        raise ValueError(f"fps must be positive, got {fps}")
+    if duration is not None and duration <= 0:
+        raise ValueError(f"duration must be positive, got {duration}")
+
+    times = run.times
+    ks, frame_rate = _frame_samples(times, fps, duration)
+    dt = float(times[1] - times[0]) if len(times) > 1 else 1.0
+    trail = max(round(trail_seconds / dt), 0)
+    # A few hundred vertices per trail look the same as thousands and draw faster.
+    trail_stride = max(1, trail // 200)
+
+    n = run.states.shape[1]
+    colours = _colours(n)
+    fig = _new_figure((7.0, 6.0), dpi=ANIMATION_DPI)
+    ax = fig.add_subplot()
+    xlim, ylim = _square_limits(run)
+    arrow = 0.06 * (xlim[1] - xlim[0])
+    _draw_scene(ax, run)
+    ax.set_xlim(xlim)
+    ax.set_ylim(ylim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    trails = [ax.plot([], [], color=c, lw=1.2)[0] for c in colours]
+    dots = ax.scatter(
+        run.states[0, :, 0],
+        run.states[0, :, 1],
+        c=colours,
+        s=30,
+        edgecolors="k",
+        linewidths=0.5,
+        zorder=3,
+    )
+    heads = ax.quiver(
+        run.states[0, :, 0],
+        run.states[0, :, 1],
+        np.zeros(n),
+        np.zeros(n),
+        color=colours,
+        angles="xy",
+        scale_units="xy",
+        scale=1.0,
+        width=0.005,
+        zorder=4,
+    )
+    # A legend in the static background, not labels riding along: each moving text costs about
+    # as much to draw as everything else in the frame.
+    fig.legend(handles=_pursuer_handles(colours), loc="outside right upper", fontsize=8)
+    discs = []
+    if collision_radius is not None:
+        for i in range(n):
+            disc = Circle((0.0, 0.0), collision_radius / 2.0, ec="k", lw=0, zorder=3.5)
+            disc.set_facecolor((*colours[i][:3], 0.3))
+            ax.add_patch(disc)
+            discs.append(disc)
+    clock = ax.set_title(" ", loc="left", fontsize=10)
+    # Laying out a new string costs more than drawing the rest of a frame; whole seconds repeat
+    # for many frames and hit matplotlib's text cache, and are precise enough for a long run.
+    decimals = 0 if times[-1] - times[0] >= 10.0 else 1
+
+    def update(k: int) -> None:
+        pos = run.states[k]
+        # Counted back from the current sample so that the trail always reaches the pursuer.
+        tail = run.states[np.arange(k, max(k - trail, 0) - 1, -trail_stride)]
+        for i, line in enumerate(trails):
+            line.set_data(tail[:, i, 0], tail[:, i, 1])
+        dots.set_offsets(pos[:, :2])
+        heads.set_offsets(pos[:, :2])
+        heads.set_UVC(arrow * np.cos(pos[:, 2]), arrow * np.sin(pos[:, 2]))
+        if discs:
+            gaps = np.linalg.norm(pos[:, None, :2] - pos[None, :, :2], axis=-1)
+            np.fill_diagonal(gaps, np.inf)
+            hit = gaps.min(axis=1) <= collision_radius
+            for i, disc in enumerate(discs):
+                disc.set_center(tuple(pos[i, :2]))
+                disc.set_linewidth(2.0 if hit[i] else 0.0)
+        clock.set_text(f"t = {times[k]:.{decimals}f} s")
+
+    write(_blit_frames(fig, [*trails, *discs, dots, heads, clock], update, ks), frame_rate)
+    return path
+
+
+def _frame_samples(
+    times: np.ndarray, fps: float, duration: float | None
+) -> tuple[np.ndarray, float]:
+    """Sample indices to show, and the frame rate [1/s] that plays them over the right span."""
+    span = float(duration) if duration is not None else float(times[-1] - times[0])
+    n_frames = int(np.clip(round(span * fps), 1, MAX_FRAMES))
+    frame_times = np.linspace(times[0], times[-1], n_frames)
+    # Coarse runs have fewer samples than requested frames; repeating a sample would only slow
+    # the encoder, so drop repeats and stretch the frame time instead.
+    ks = np.unique(np.searchsorted(times, frame_times).clip(0, len(times) - 1))
+    return ks, (len(ks) / span if span > 0 else fps)
+
+
+def _blit_frames(
+    fig: Figure, dynamic: Sequence[Artist], update: Callable[[int], None], ks: Iterable[int]
+) -> Iterator[np.ndarray]:
+    """RGB frames (a view of the canvas, valid until the next one) for samples ``ks``.
+
+    Matplotlib's movie writers redraw the whole figure for every frame; with ticks, labels and
+    the layout engine that is ~0.1 s a frame, over a minute for a 600-frame run. Drawing the
+    static part once and only the moving artists over it is some ten times faster.
+    """
+    for artist in dynamic:
+        artist.set_animated(True)
+    canvas = fig.canvas
+    assert isinstance(canvas, FigureCanvasAgg), "figures here are made by _new_figure"
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    for k in ks:
+        update(int(k))
+        canvas.restore_region(background)
+        for artist in dynamic:
+            fig.draw_artist(artist)
+        yield np.asarray(canvas.buffer_rgba())[:, :, :3]
+
+
+def _write_gif(frames: Iterable[np.ndarray], frame_rate: float, *, path: PathLike) -> None:
+    frames = iter(frames)
+    # One palette for the whole film, from the first frame, which already shows every colour
+    # used (each pursuer's dot, arrow and disc on the static scene). Mapping later frames onto
+    # it is several times faster than a palette per frame, and unchanged pixels stay identical
+    # from frame to frame, so the GIF stores little more than the moving parts.
+    palette = Image.fromarray(next(frames)).quantize(colors=255, method=Image.Quantize.FASTOCTREE)
+    images = [palette] + [
+        Image.fromarray(frame).quantize(palette=palette, dither=Image.Dither.NONE)
+        for frame in frames
+    ]
+    images[0].save(
+        path,
+        save_all=True,
+        append_images=images[1:],
+        duration=round(1000.0 / frame_rate),
+        loop=0,
+    )
+
+
+def _write_mp4(
+    frames: Iterable[np.ndarray], frame_rate: float, *, path: PathLike, ffmpeg: str
+) -> None:
+    frames = iter(frames)
+    first = next(frames)
+    height, width = first.shape[:2]
+    command = [
+        ffmpeg,
+        "-y",
+        "-loglevel",
+        "error",
+        "-f",
+        "rawvideo",
+        "-pix_fmt",
+        "rgb24",
+        "-s",
+        f"{width}x{height}",
+        "-framerate",
+        f"{frame_rate:.6g}",
+        "-i",
+        "pipe:",
+        "-vcodec",
+        "libx264",
+        # Players other than ffmpeg's own refuse h264 in the default 4:4:4 chroma layout.
+        "-pix_fmt",
+        "yuv420p",
+        os.fspath(path),
+    ]
+    with subprocess.Popen(command, stdin=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
+        assert proc.stdin is not None
+        proc.stdin.write(first.tobytes())
+        for frame in frames:
+            proc.stdin.write(frame.tobytes())
+        _, errors = proc.communicate()
+    if proc.returncode != 0:
+        raise RuntimeError(f"ffmpeg failed writing {str(path)!r}: {errors.decode().strip()}")
+
+
+@dataclass
+class _Run:
+    """The arrays of a trajectory, each read once.
+
+    Engine getters may build a fresh array on every attribute access; reading them inside
+    per-pursuer or per-frame loops would copy the whole run each time.
+    """
+
+    states: np.ndarray
+    times: np.ndarray
+    accel: np.ndarray
+    sliding: np.ndarray
+    nearest: np.ndarray
+    range_error: np.ndarray
+    los_angle: np.ndarray
+    min_distance: np.ndarray
+    target: np.ndarray
+    radius: float
+
+
+def _load(traj: TrajectoryLike) -> _Run:
+    """Read and check the arrays, failing early and naming any that does not fit the others."""
+    states = np.asarray(traj.states, dtype=float)
+    if states.ndim != 3 or states.shape[2] != 3:
+        raise ValueError(f"traj.states must have shape (T+1, n, 3), got {states.shape}")
+    samples, n = states.shape[:2]
+    expected = {
+        "times": (samples,),
+        "accel": (samples - 1, n),
+        "sliding": (samples - 1, n),
+        "nearest": (samples - 1, n),
+        "range_error": (samples, n),
+        "los_angle": (samples, n),
+        "min_distance": (samples,),
+        "target": (2,),
+    }
+    arrays = {}
+    for name, shape in expected.items():
+        arrays[name] = np.asarray(getattr(traj, name))
+        if arrays[name].shape != shape:
+            raise ValueError(f"traj.{name} must have shape {shape}, got {arrays[name].shape}")
+    return _Run(states=states, radius=float(traj.radius), **arrays)
+
+
+def _new_figure(figsize: tuple[float, float], dpi: float = DPI) -> Figure:
+    fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: PathLike | None) -> None:
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=DPI)
+
+
+def _label(i: int) -> str:
+    return f"P{i + 1}"
+
+
+def _colours(n: int) -> list[Colour]:
+    if n <= 10:
+        return [colormaps["tab10"](i) for i in range(n)]
+    if n <= 20:
+        return [colormaps["tab20"](i) for i in range(n)]
+    # Qualitative maps run out; evenly spaced hues at least keep neighbours distinct.
+    return [colormaps["turbo"](x) for x in np.linspace(0.05, 0.95, n)]
+
+
+def _pursuer_handles(colours: Sequence[Colour]) -> list[Line2D]:
+    return [Line2D([], [], color=c, lw=2, label=_label(i)) for i, c in enumerate(colours)]
+
+
+def _stacked_pair(fig: Figure, cell: SubplotSpec) -> tuple[Axes, Axes]:
+    grid = cell.subgridspec(2, 1)
+    top = fig.add_subplot(grid[0])
+    return top, fig.add_subplot(grid[1], sharex=top)
+
+
+def _envelope(
+    t: np.ndarray, y: np.ndarray, max_points: int = MAX_PLOT_POINTS
+) -> tuple[np.ndarray, np.ndarray]:
+    """Shrink (len(t), m) series to about ``max_points`` by keeping each bin's min and max.
+
+    Plain striding would hide exactly what matters here: the closest approach in r_ij^min and
+    the peaks of a chattering sign law.
+    """
+    if len(t) <= max_points:
+        return t, y
+    starts = np.linspace(0, len(t), max_points // 2, endpoint=False).astype(int)
+    lo = np.minimum.reduceat(y, starts, axis=0)
+    hi = np.maximum.reduceat(y, starts, axis=0)
+    tt = np.repeat(t[starts], 2)
+    yy = np.empty((2 * len(starts), *y.shape[1:]))
+    yy[0::2], yy[1::2] = lo, hi
+    return tt, yy
+
+
+def _plot_series(ax: Axes, t: np.ndarray, y: np.ndarray, colours: Sequence[Colour]) -> None:
+    tt, yy = _envelope(np.asarray(t), np.asarray(y, dtype=float))
+    for i, c in enumerate(colours):
+        ax.plot(tt, yy[:, i], color=c, lw=1.0)
+
+
+def _draw_scene(ax: Axes, run: _Run) -> None:
+    """Target and desired circle, the fixed background of every plan-view panel."""
+    tx, ty = run.target
+    ax.add_patch(Circle((tx, ty), run.radius, fill=False, ls="--", lw=1.0, ec="k", zorder=1))
+    ax.plot(tx, ty, marker="x", color="k", ms=9, mew=2, ls="none", zorder=5)
+
+
+def _draw_trajectories(ax: Axes, run: _Run, colours: Sequence[Colour]) -> None:
+    states = run.states
+    stride = max(1, -(-len(states) // MAX_PLOT_POINTS))
+    _draw_scene(ax, run)
+    for i, c in enumerate(colours):
+        xy = states[::stride, i, :2]
+        ax.plot(xy[:, 0], xy[:, 1], color=c, lw=1.0)
+        ax.plot(*states[0, i, :2], marker="s", mfc="none", mec=c, mew=1.5, ms=7)
+        ax.plot(*states[-1, i, :2], marker="o", color=c, mec="k", mew=0.5, ms=7, zorder=4)
+        ax.annotate(
+            _label(i),
+            tuple(states[0, i, :2]),
+            xytext=(5, 5),
+            textcoords="offset points",
+            fontsize=8,
+            color=c,
+        )
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+
+
+def _draw_spacings(ax: Axes, run: _Run, colours: Sequence[Colour]) -> None:
+    """psi_ij = wrap(theta_i - theta_j) over the whole run for each nearest-colliding pair."""
+    nearest = np.asarray(run.nearest)
+    ks, owners = np.nonzero(nearest >= 0)
+    pairs = np.unique(np.stack([owners, nearest[ks, owners]], axis=1), axis=0)
+    ax.set_ylabel("$\\psi_{ij}$ [rad]")
+    ax.set_ylim(-np.pi, np.pi)
+    ax.set_yticks([-np.pi, -np.pi / 2, 0, np.pi / 2, np.pi])
+    ax.set_yticklabels(["$-\\pi$", "$-\\pi/2$", "0", "$\\pi/2$", "$\\pi$"])
+    ax.axhline(0.0, color="0.6", lw=0.8, zorder=0)
+    if len(pairs) == 0:
+        ax.text(
+            0.5,
+            0.5,
+            "no pursuer ever had a nearest colliding pursuer",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+        )
+        return
+    theta = np.asarray(run.los_angle, dtype=float)
+    many = len(pairs) > MAX_PAIR_LEGEND
+    seen: dict[int, int] = {}
+    for i, j in pairs:
+        psi = np.mod(theta[:, i] - theta[:, j] + np.pi, 2.0 * np.pi) - np.pi
+        tt, yy = _envelope(run.times, psi[:, None])
+        tt, yy = _break_wraps(tt, yy[:, 0])
+        style = _LINESTYLES[seen.get(i, 0) % len(_LINESTYLES)]
+        seen[i] = seen.get(i, 0) + 1
+        # Hundreds of pairs (large swarms) only show as a texture; thin lines keep it light.
+        ax.plot(
+            tt,
+            yy,
+            color=colours[i],
+            ls=style,
+            lw=0.5 if many else 1.2,
+            alpha=0.5 if many else 1.0,
+            label=f"{_label(i)}-{_label(j)}",
+        )
+    if not many:
+        ax.legend(
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1.0),
+            fontsize=8,
+            ncols=1 + (len(pairs) - 1) // 8,
+            title="$P_i$-$P_j$",
+            title_fontsize=8,
+        )
+    else:
+        # A legend that long would be wider than the plot and still unreadable.
+        ax.set_title(f"{len(pairs)} pairs, coloured by $P_i$", fontsize=8, loc="right")
+
+
+def _break_wraps(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Insert NaN where a wrapped angle jumps by more than pi, so no line crosses the panel."""
+    jumps = np.nonzero(np.abs(np.diff(y)) > np.pi)[0] + 1
+    return np.insert(t.astype(float), jumps, np.nan), np.insert(y, jumps, np.nan)
+
+
+def _square_limits(run: _Run) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Equal-span limits holding the whole run and the r_d circle, with a margin."""
+    xy = run.states[:, :, :2].reshape(-1, 2)
+    tx, ty = run.target
+    r = run.radius
+    lo = np.minimum(xy.min(axis=0), [tx - r, ty - r])
+    hi = np.maximum(xy.max(axis=0), [tx + r, ty + r])
+    centre = (lo + hi) / 2.0
+    half = 0.55 * float(np.max(hi - lo))
+    return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)
