@@ -367,6 +367,17 @@ impl World {
         best.sqrt()
     }
 
+    /// Calls `f(j)` for every active pursuer `j != i` that may lie within the search cell
+    /// (>= r_s) of P_i at the positions of the last [`BatchSim::evaluate`] or step start.
+    pub fn for_each_candidate(&self, i: usize, f: impl FnMut(usize)) {
+        self.search.for_each_candidate(self.positions(), i, f);
+    }
+
+    /// Geometry relative to the target at the last [`BatchSim::evaluate`] or step start.
+    pub fn relative(&self) -> &[Relative] {
+        &self.rel
+    }
+
     /// Pursuer states now.
     pub fn state(&self, i: usize) -> PursuerState {
         PursuerState {
@@ -642,6 +653,11 @@ impl BatchSim {
             self.config.threads,
             |(_, world)| world.evaluate(law, radius),
         );
+    }
+
+    /// [`BatchSim::evaluate`] for environment `e` alone.
+    pub fn evaluate_env(&mut self, e: usize) {
+        self.worlds[e].evaluate(&*self.law, self.config.collision_radius);
     }
 
     /// The episode summary of environment `e` so far.

@@ -16,6 +16,7 @@
 //! | [`guidance`] | the sliding-mode law and its no-avoidance variant |
 //! | [`scenario`] | built-in and TOML scenarios, seeded random initial conditions |
 //! | [`batch`] | E environments x n pursuers stepped in parallel |
+//! | [`env`] | the RL layer: decisions, observations, rewards, episode ends |
 //! | [`metrics`] | per-pursuer and per-episode metrics |
 //! | [`trajectory`] | one recorded run |
 //! | [`error`] | the error type |
@@ -32,6 +33,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod batch;
+pub mod env;
 pub mod error;
 pub mod geometry;
 pub mod guidance;

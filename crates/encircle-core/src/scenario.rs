@@ -222,15 +222,15 @@ impl Scenario {
             ),
             "swarm-10" => Self::new(
                 "swarm-10",
-                "Ten pursuers on a golden-angle spiral",
+                "Ten pursuers on a spiral of falling range",
                 90.0,
-                spiral(10),
+                swarm(10),
             ),
             "swarm-20" => Self::new(
                 "swarm-20",
-                "Twenty pursuers on a golden-angle spiral",
+                "Twenty pursuers on a spiral of falling range",
                 90.0,
-                spiral(20),
+                swarm(20),
             ),
             "random-annulus" => Self::new(
                 "random-annulus",
@@ -412,31 +412,38 @@ impl Scenario {
 
 /// `paper-six`: (range [m], polar angle [rad], bearing [rad]) of P1..P6. The paper gives only
 /// the clockwise orderings, P2-P1-P3-P4-P5-P6 at the start and P2-P3-P1-P4-P6-P5 at the end;
-/// these values were found by the search in `examples/search_paper_six.py` and reproduce both
-/// (see `docs/reproduction.md`).
+/// these values were found by `python examples/search_initial_conditions.py --scenario
+/// paper-six --trials 3000 --refine 1500 --seed 2` and reproduce both orderings without a
+/// collision. P3 and P6 are repelled by P1 and P5 as in the paper, but P1 and P5 are also
+/// briefly repelled by them after being overtaken (see `docs/reproduction.md`).
 const PAPER_SIX: [(f64, f64, f64); 6] = [
-    (420.0, 1.20, 0.30),
-    (520.0, 1.80, 0.25),
-    (330.0, 0.75, 0.35),
-    (450.0, -0.40, 0.30),
-    (560.0, -1.60, 0.20),
-    (380.0, -2.30, 0.40),
+    (520.0, -2.65, 0.55),
+    (330.0, -1.15, 0.45),
+    (280.0, 3.10, 1.10),
+    (340.0, 0.75, 0.65),
+    (540.0, 0.00, 0.85),
+    (310.0, -0.50, 1.20),
 ];
 
-/// `paper-join`: P1..P4 on the circle (r_d, tangent, evenly spaced); P5 and P6 join from outside.
+/// `paper-join`: P1..P4 on the circle (r_d, tangent, evenly spaced); P5 and P6 join from
+/// outside. Found by `python examples/search_initial_conditions.py --scenario paper-join
+/// --trials 1500 --refine 500 --seed 1`: P5 joins without a nearest colliding pursuer, P6 has
+/// P5 as its only one and settles behind it, all enclosed by 35 s.
 const PAPER_JOIN: [(f64, f64, f64); 6] = [
     (100.0, 0.0, FRAC_PI_2),
     (100.0, FRAC_PI_2, FRAC_PI_2),
     (100.0, PI, FRAC_PI_2),
     (100.0, -FRAC_PI_2, FRAC_PI_2),
-    (400.0, 0.8, 0.35),
-    (330.0, 1.1, 0.35),
+    (160.0, 1.75, 0.70),
+    (500.0, 0.55, 0.70),
 ];
 
-/// n pursuers on a golden-angle spiral from 250 m to 650 m, all with bearing 0.3 rad: a
-/// deterministic, well-spread start for the swarm scenarios.
-fn spiral(n: usize) -> Layout {
-    let golden = PI * (3.0 - 5f64.sqrt());
+/// n pursuers evenly spaced in polar angle, numbered clockwise (angle -2 pi k / n), with range
+/// falling linearly from 700 m (P1) to 550 m (Pn) and bearing 1.35 rad for all: the swarm
+/// starts of `python examples/search_initial_conditions.py --scenario swarm-10`. With 10
+/// pursuers the paper's law encloses without a collision; with 20 (spacing 31 m on the circle,
+/// inside r_s = 50 m) no start of this or any other family searched is collision-free.
+fn swarm(n: usize) -> Layout {
     Layout::Pursuers(
         (0..n)
             .map(|k| {
@@ -446,9 +453,9 @@ fn spiral(n: usize) -> Layout {
                     0.0
                 };
                 InitialPursuer::Polar {
-                    range: 250.0 + 400.0 * frac,
-                    angle: wrap_angle(golden * k as f64),
-                    bearing: 0.3,
+                    range: 700.0 - 150.0 * frac,
+                    angle: wrap_angle(-2.0 * PI * k as f64 / n as f64),
+                    bearing: 1.35,
                 }
             })
             .collect(),

@@ -155,10 +155,11 @@ fn deactivated_pursuers_stop_and_vanish_from_neighbourhoods() {
     assert!(sim.world(0).nearest().iter().all(|c| *c != Some(2)));
 }
 
-/// The paper's two figures: no collision at the default 5 m radius, and the law encloses.
+/// The paper's figures and the ten-pursuer swarm: no collision at the default 5 m radius, and
+/// the law encloses. (`swarm-20` collides: see `docs/reproduction.md`.)
 #[test]
 fn paper_scenarios_enclose_without_collision() {
-    for name in ["paper-six", "paper-join"] {
+    for name in ["paper-six", "paper-join", "swarm-10"] {
         let s = Scenario::builtin(name).unwrap();
         let steps = (s.duration / s.dt).round() as usize;
         let traj = simulate(

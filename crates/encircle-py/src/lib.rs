@@ -4,6 +4,7 @@
 use pyo3::prelude::*;
 
 mod convert;
+mod env;
 mod error;
 mod functions;
 mod params;
@@ -12,6 +13,8 @@ mod trajectory;
 
 #[pymodule]
 mod _native {
+    #[pymodule_export]
+    use crate::env::PyEnvBatch;
     #[pymodule_export]
     use crate::functions::{guidance_accel, nearest_colliding, simulate};
     #[pymodule_export]

@@ -1,0 +1,614 @@
+"""Reproduction study: the paper's simulations and the choices it leaves open.
+
+Runs, through encircle's public Python API, the four paper scenarios (``paper-six``,
+``paper-join``, ``swarm-10``, ``swarm-20``) with the paper's parameters, then one-factor-at-a-time
+sweeps away from them (the paper's K = 10 against its sufficient gain K = 210; the sign law
+against a boundary layer phi; dt = 0.01 s against 0.001 s; the saturation a_max) on ``paper-six``
+and the swarms, and on ``random-annulus`` (n = 6) over many seeds for a collision rate with a
+Wilson 95 % interval. Writes every table as markdown (to stdout and ``OUT/study_tables.md``) and
+the figures of ``docs/reproduction.md`` into ``OUT``.
+
+Usage::
+
+    python examples/reproduction_study.py --out docs/figures           # the full study, ~2 min
+    python examples/reproduction_study.py --out /tmp/quick --quick     # tiny run (tests)
+
+Everything is deterministic: re-running regenerates every number and figure. Units are SI:
+m, s, m/s^2; angles in rad.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from tqdm import tqdm
+
+import encircle
+from encircle import plotting
+
+PAPER_SCENARIOS = ("paper-six", "paper-join", "swarm-10", "swarm-20")
+SWEEP_SCENARIOS = ("paper-six", "swarm-10", "swarm-20")
+RANDOM_SCENARIO = "random-annulus"
+RANDOM_N = 6
+# The paper's clockwise orderings of its six-pursuer figure, before and after.
+PAPER_SIX_START = "P2-P1-P3-P4-P5-P6"
+PAPER_SIX_END = "P2-P3-P1-P4-P6-P5"
+JOIN_SNAPSHOT_TIMES = (0.0, 15.0, 35.0)  # [s], the panels of the paper's joining figure
+COLLISION_RADIUS = 5.0  # [m], the engine's default and the CLI's
+STEADY_WINDOW = 5.0  # [s], "steady state" = the last 5 s of a run
+# |S_i| below this for every pursuer counts as "on the sliding manifold" [m/s]. The sign law
+# at dt = 0.01 s chatters with |S| of order K dt = 0.1 m/s, well below it.
+SLIDING_BAND = 1.0
+ZOOM_SPAN = 2.0  # [s], width of the chattering close-up
+GIF_SECONDS = 10.0  # [s] of animation per scenario, whatever the simulated duration
+Z95 = 1.959963984540054  # standard normal quantile for a two-sided 95 % interval
+DPI = 120
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One point of a sweep: changes to the paper's guidance parameters and the step."""
+
+    label: str
+    changes: dict[str, Any] = field(default_factory=dict)
+    dt: float = 0.01  # [s]
+
+
+# One factor at a time, each away from the paper's values (first row).
+VARIANTS = (
+    Variant("paper: K=10, sign, dt=0.01, a_max=50"),
+    Variant("K = 210 (sufficient gain)", {"k": 210.0}),
+    Variant("phi = 0.5 m/s", {"boundary_layer": 0.5}),
+    Variant("phi = 2 m/s", {"boundary_layer": 2.0}),
+    Variant("phi = 5 m/s", {"boundary_layer": 5.0}),
+    Variant("dt = 0.001 s", dt=0.001),
+    Variant("a_max = 20 m/s^2", {"accel_max": 20.0}),
+    Variant("a_max = 30 m/s^2", {"accel_max": 30.0}),
+    Variant("a_max = 100 m/s^2", {"accel_max": 100.0}),
+)
+# A denser grid of phi [m/s] for the boundary-layer trade-off figure (paper-six).
+PHI_GRID = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0)
+
+
+@dataclass
+class Config:
+    """What a run of the study covers; ``--quick`` shrinks everything for the tests."""
+
+    out: Path
+    seeds: int = 50
+    duration: float | None = None  # [s]; None = each scenario's own
+    gif: bool = True
+    gif_seconds: float = GIF_SECONDS
+    variants: Sequence[Variant] = VARIANTS
+    phi_grid: Sequence[float] = PHI_GRID
+
+
+def run(
+    name: str, variant: Variant, config: Config, seed: int = 0, n: int | None = None
+) -> encircle.Trajectory:
+    """One simulation of scenario `name` under `variant`."""
+    scenario = encircle.Scenario(name)
+    if n is not None:
+        scenario = scenario.with_n_pursuers(n)
+    scenario = scenario.with_params(scenario.params.replace(**variant.changes))
+    return scenario.run(
+        seed=seed, duration=config.duration, dt=variant.dt, collision_radius=COLLISION_RADIUS
+    )
+
+
+def analyse(traj: encircle.Trajectory) -> dict[str, Any]:
+    """The engine's metrics plus the analysis quantities of the study.
+
+    Added: ``steady_accel`` (mean a over the last 5 s, all pursuers), ``band_lo`` / ``band_hi``
+    (5th / 95th percentile of a there: the chattering band), ``steady_error`` (mean |e_i| there
+    [m]), ``tv_accel`` (total variation of a per second, sum_k |a_{k+1} - a_k| / T, mean over
+    pursuers [m/s^3]), ``reach_time`` (first time after which every |S_i| < ``SLIDING_BAND``
+    [s], None if never), the clockwise orders, and per pursuer the set of its nearest
+    colliding pursuers.
+    """
+    m = traj.metrics()
+    # Each property access copies the array out of the engine: read every one once.
+    accel, sliding, error = traj.accel, traj.sliding, traj.range_error
+    nearest, times, dt = traj.nearest, traj.times, traj.dt
+    span = float(times[-1] - times[0])
+    tail = max(1, min(len(accel), round(STEADY_WINDOW / dt)))
+    steady = accel[-tail:]
+    m["steady_accel"] = float(steady.mean())
+    m["band_lo"], m["band_hi"] = (float(q) for q in np.percentile(steady, [5.0, 95.0]))
+    m["steady_error"] = float(np.abs(error[-tail:]).mean())
+    m["tv_accel"] = float(np.abs(np.diff(accel, axis=0)).sum(axis=0).mean() / span)
+    off = np.nonzero(np.abs(sliding).max(axis=1) >= SLIDING_BAND)[0]
+    if len(off) == 0:
+        m["reach_time"] = 0.0
+    elif off[-1] == len(sliding) - 1:
+        m["reach_time"] = None
+    else:
+        m["reach_time"] = float(times[off[-1] + 1])
+    m["initial_order"] = plotting.format_order(plotting.clockwise_order(traj, 0))
+    m["final_order"] = plotting.format_order(plotting.clockwise_order(traj, traj.steps))
+    m["nearest_sets"] = {
+        i: sorted({int(j) for j in np.unique(nearest[:, i]) if j >= 0}) for i in range(traj.n)
+    }
+    return m
+
+
+def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k/n (95 % by default).
+
+    Unlike the normal (Wald) interval it stays inside [0, 1] and is not empty at k = 0, which
+    is the interesting case here.
+    """
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+# ---------------------------------------------------------------------------------------------
+# Tables
+
+
+def fmt(value: Any, spec: str = ".2f") -> str:
+    """A table cell: '-' for None (e.g. never enclosed), yes/no for flags."""
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "-"
+        return format(value, spec)
+    return str(value)
+
+
+def markdown(headers: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    """A markdown table."""
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+# (key, header, format) of the per-run columns shared by the scenario and sweep tables.
+RUN_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("collision", "collision", ""),
+    ("min_distance", "min dist [m]", ".2f"),
+    ("time_to_enclose", "enclosed at [s]", ".2f"),
+    ("reach_time", "on S=0 at [s]", ".2f"),
+    ("steady_accel", "steady a [m/s^2]", ".2f"),
+    ("band", "a band p5..p95 [m/s^2]", ""),
+    ("steady_error", "steady mean abs e [m]", ".3f"),
+    ("saturation_fraction", "saturated", ".3f"),
+    ("sliding_sign_changes_per_second", "S sign changes [1/s]", ".1f"),
+    ("tv_accel", "TV(a) [m/s^3]", ".0f"),
+    ("rotation_reversals", "reversals", ""),
+    ("repulsion_activations", "repulsion on", ""),
+)
+
+
+def run_cells(m: dict[str, Any]) -> list[str]:
+    """The RUN_COLUMNS cells of one analysed run."""
+    cells = []
+    for key, _, spec in RUN_COLUMNS:
+        if key == "band":
+            cells.append(f"{m['band_lo']:.1f} .. {m['band_hi']:.1f}")
+        else:
+            cells.append(fmt(m[key], spec))
+    return cells
+
+
+def scenario_table(results: dict[str, dict[str, Any]]) -> str:
+    """The four paper scenarios with the paper's parameters."""
+    headers = ["scenario", *(h for _, h, _ in RUN_COLUMNS)]
+    return markdown(headers, ([name, *run_cells(m)] for name, m in results.items()))
+
+
+def ordering_table(results: dict[str, dict[str, Any]]) -> str:
+    """Orders and who avoided whom, for the scenarios small enough to read them."""
+    rows = []
+    for name, m in results.items():
+        if m["pursuers"] > 6:
+            continue
+        avoiders = [
+            f"P{i + 1} <- {', '.join(f'P{j + 1}' for j in js)}"
+            for i, js in m["nearest_sets"].items()
+            if js
+        ]
+        rows.append([name, m["initial_order"], m["final_order"], "; ".join(avoiders) or "nobody"])
+    headers = ["scenario", "initial order", "final order", "nearest colliding pursuers"]
+    return markdown(headers, rows)
+
+
+def sweep_table(rows: list[tuple[Variant, dict[str, Any]]]) -> str:
+    """One scenario under every variant."""
+    headers = ["variant", *(h for _, h, _ in RUN_COLUMNS)]
+    return markdown(headers, ([v.label, *run_cells(m)] for v, m in rows))
+
+
+def random_table(rows: list[tuple[Variant, list[dict[str, Any]]]]) -> str:
+    """Aggregates over the seeds of ``random-annulus``."""
+    headers = [
+        "variant",
+        "collisions",
+        "rate [95% Wilson]",
+        "min dist: min / median [m]",
+        "enclosed",
+        "median enclosed at [s]",
+        "mean steady a [m/s^2]",
+        "mean S sign changes [1/s]",
+        "mean TV(a) [m/s^3]",
+        "runs with reversals",
+        "mean repulsion on",
+    ]
+    body = []
+    for variant, runs in rows:
+        n = len(runs)
+        hits = sum(bool(m["collision"]) for m in runs)
+        lo, hi = wilson(hits, n)
+        dmin = np.array([m["min_distance"] for m in runs])
+        enclosed = [m["time_to_enclose"] for m in runs if m["time_to_enclose"] is not None]
+        body.append(
+            [
+                variant.label,
+                f"{hits}/{n}",
+                f"{hits / n:.2f} [{lo:.2f}, {hi:.2f}]",
+                f"{dmin.min():.2f} / {np.median(dmin):.2f}",
+                f"{len(enclosed)}/{n}",
+                fmt(float(np.median(enclosed)) if enclosed else None),
+                f"{np.mean([m['steady_accel'] for m in runs]):.2f}",
+                f"{np.mean([m['sliding_sign_changes_per_second'] for m in runs]):.1f}",
+                f"{np.mean([m['tv_accel'] for m in runs]):.0f}",
+                f"{sum(m['rotation_reversals'] > 0 for m in runs)}/{n}",
+                f"{np.mean([m['repulsion_activations'] for m in runs]):.1f}",
+            ]
+        )
+    return markdown(headers, body)
+
+
+def phi_table(rows: list[tuple[float, dict[str, Any]]]) -> str:
+    """The boundary-layer grid on paper-six."""
+    headers = [
+        "phi [m/s]",
+        "enclosed at [s]",
+        "on S=0 at [s]",
+        "steady mean abs e [m]",
+        "a band p5..p95 [m/s^2]",
+        "S sign changes [1/s]",
+        "TV(a) [m/s^3]",
+        "min dist [m]",
+    ]
+    body = [
+        [
+            f"{phi:g}",
+            fmt(m["time_to_enclose"]),
+            fmt(m["reach_time"]),
+            f"{m['steady_error']:.4f}",
+            f"{m['band_lo']:.2f} .. {m['band_hi']:.2f}",
+            f"{m['sliding_sign_changes_per_second']:.1f}",
+            f"{m['tv_accel']:.0f}",
+            f"{m['min_distance']:.2f}",
+        ]
+        for phi, m in rows
+    ]
+    return markdown(headers, body)
+
+
+# ---------------------------------------------------------------------------------------------
+# Figures
+
+
+def new_figure(size: tuple[float, float]) -> Figure:
+    """A pyplot-free figure, like encircle.plotting's."""
+    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def zoom_window(traj: encircle.Trajectory) -> slice:
+    """The step indices of the last ``ZOOM_SPAN`` seconds (steady state)."""
+    k = max(1, round(ZOOM_SPAN / traj.dt))
+    return slice(max(0, traj.steps - k), traj.steps)
+
+
+def plot_chattering(
+    panels: Sequence[tuple[str, encircle.Trajectory]], params: encircle.GuidanceParams, path: Path
+) -> None:
+    """a_1(t) and S_1(t) of P1 over the last 2 s of each run, one row per run.
+
+    All runs use ``params`` but for the boundary layer or the step. Drawn as steps because the
+    engine holds a constant over each step (zero-order hold).
+    """
+    fig = new_figure((11.0, 2.3 * len(panels) + 0.6))
+    grid = fig.add_gridspec(len(panels), 2, width_ratios=(3, 2))
+    orbit = params.orbit_accel()
+    axes_a, axes_s = [], []
+    for row, (label, traj) in enumerate(panels):
+        window = zoom_window(traj)
+        t = traj.times[window]
+        ax_a = fig.add_subplot(grid[row, 0], sharex=axes_a[0] if axes_a else None)
+        ax_s = fig.add_subplot(grid[row, 1], sharex=axes_s[0] if axes_s else None)
+        ax_a.step(t, traj.accel[window, 0], where="post", lw=0.8, color="C0", label="$a_1$")
+        ax_a.axhline(orbit, color="k", ls="--", lw=1.0, label=f"orbit $-v^2/r_d$ = {orbit:g}")
+        for sign in (-1, 1):
+            ax_a.axhline(orbit + sign * params.k, color="0.5", ls=":", lw=1.0)
+        ax_a.set_ylabel("$a_1$ [m/s$^2$]")
+        ax_a.set_title(f"{label}: lateral acceleration of P1", fontsize=10, loc="left")
+        ax_a.legend(loc="upper right", fontsize=8, ncols=2)
+        ax_s.step(t, traj.sliding[window, 0], where="post", lw=0.8, color="C1")
+        ax_s.axhline(0.0, color="0.5", lw=0.8)
+        ax_s.set_ylabel("$S_1$ [m/s]")
+        ax_s.set_title("sliding variable of P1", fontsize=10, loc="left")
+        for ax in (ax_a, ax_s):
+            ax.grid(True, alpha=0.3)
+        axes_a.append(ax_a)
+        axes_s.append(ax_s)
+    for ax in (axes_a[-1], axes_s[-1]):
+        ax.set_xlabel("time [s]")
+    fig.suptitle(
+        f"paper-six at steady state, last {ZOOM_SPAN:g} s (dotted: orbit $\\pm$ K, the sign"
+        " law's two levels)"
+    )
+    fig.savefig(path)
+
+
+def plot_phi_tradeoff(rows: list[tuple[float, dict[str, Any]]], path: Path) -> None:
+    """What a boundary layer buys (less chattering) and costs (slower convergence)."""
+    phis = [phi for phi, _ in rows]
+    # The sign law (phi = 0) cannot sit on a log axis; it is drawn at the left edge instead.
+    x_sign = min(p for p in phis if p > 0) / 3.0 if any(p > 0 for p in phis) else 0.01
+    xs = [phi if phi > 0 else x_sign for phi in phis]
+    fig = new_figure((11.0, 6.5))
+    grid = fig.add_gridspec(2, 2)
+    panels = (
+        ("sliding_sign_changes_per_second", "sign changes of $S$ [1/s]", "(a) chattering of S"),
+        ("tv_accel", "TV($a$) per second [m/s$^3$]", "(b) total variation of $a$"),
+        ("time_to_enclose", "time to enclose [s]", "(c) all $|e_i| < 2$ m from"),
+        ("steady_error", "mean $|e_i|$, last 5 s [m]", "(d) steady-state range error"),
+    )
+    for idx, (key, ylabel, title) in enumerate(panels):
+        ax = fig.add_subplot(grid[idx // 2, idx % 2])
+        ys = [m[key] if m[key] is not None else np.nan for _, m in rows]
+        ax.plot(xs, ys, marker="o", color="C0")
+        ax.plot(xs[0], ys[0], marker="s", ms=9, mfc="none", mec="C3", ls="none", label="sign law")
+        ax.set_xscale("log")
+        ax.set_xticks(xs, ["sign" if p == 0 else f"{p:g}" for p in phis])
+        ax.minorticks_off()
+        ax.set_xlabel("boundary layer $\\phi$ [m/s]")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title, loc="left", fontsize=10)
+        if key == "steady_error":
+            ax.set_yscale("log")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("paper-six: boundary layer sat($S/\\phi$) against the sign law (dt = 0.01 s)")
+    fig.savefig(path)
+
+
+def plot_gain(
+    low: encircle.Trajectory,
+    high: encircle.Trajectory,
+    labels: Sequence[str],
+    orbit: float,
+    path: Path,
+) -> None:
+    """e_i(t) and a_i(t) of paper-six for K = 10 against K = 210."""
+    fig = new_figure((12.0, 7.0))
+    grid = fig.add_gridspec(3, 2, height_ratios=(1.0, 1.0, 0.8))
+    colours = [f"C{i}" for i in range(low.n)]
+    for col, (traj, label) in enumerate(zip((low, high), labels, strict=True)):
+        ax_e = fig.add_subplot(grid[0, col])
+        ax_a = fig.add_subplot(grid[1, col], sharex=ax_e)
+        ax_z = fig.add_subplot(grid[2, col])
+        t_step = traj.times[:-1]
+        accel = traj.accel
+        for i, c in enumerate(colours):
+            ax_e.plot(traj.times, traj.range_error[:, i], color=c, lw=1.0, label=f"P{i + 1}")
+            ax_a.plot(t_step, accel[:, i], color=c, lw=0.6)
+        window = zoom_window(traj)
+        ax_z.step(traj.times[window], accel[window, 0], where="post", lw=0.8, color="C0")
+        for ax in (ax_a, ax_z):
+            ax.axhline(orbit, color="k", ls="--", lw=1.0)
+        ax_e.set_title(f"{label}: range errors", loc="left", fontsize=10)
+        ax_e.set_ylabel("$e_i$ [m]")
+        ax_a.set_title(f"lateral accelerations (dashed: orbit, {orbit:g})", loc="left", fontsize=10)
+        ax_a.set_ylabel("$a_i$ [m/s$^2$]")
+        ax_z.set_title(f"$a_1$, last {ZOOM_SPAN:g} s", loc="left", fontsize=10)
+        ax_z.set_ylabel("$a_1$ [m/s$^2$]")
+        ax_z.set_xlabel("time [s]")
+        ax_a.set_xlabel("time [s]")
+        for ax in (ax_e, ax_a, ax_z):
+            ax.grid(True, alpha=0.3)
+        if col == 1:
+            ax_e.legend(fontsize=8, ncols=3, loc="upper right")
+    fig.suptitle("paper-six: the simulations' K = 10 against the sufficient condition's K = 210")
+    fig.savefig(path)
+
+
+def plot_collision_rates(rows: list[tuple[Variant, list[dict[str, Any]]]], path: Path) -> None:
+    """Collision rate with its Wilson 95 % interval, one bar per variant."""
+    fig = new_figure((9.0, 0.45 * len(rows) + 1.6))
+    ax = fig.add_subplot()
+    ys = np.arange(len(rows))[::-1]
+    for y, (_variant, runs) in zip(ys, rows, strict=True):
+        n = len(runs)
+        hits = sum(bool(m["collision"]) for m in runs)
+        lo, hi = wilson(hits, n)
+        p = hits / n
+        ax.errorbar(
+            p, y, xerr=[[p - lo], [hi - p]], fmt="o", color="C3", ecolor="k", capsize=4, ms=6
+        )
+        ax.annotate(f"{hits}/{n}", (hi, y), xytext=(6, 0), textcoords="offset points",
+                    va="center", fontsize=8)  # fmt: skip
+    ax.set_yticks(ys, [v.label for v, _ in rows])
+    ax.set_xlim(0.0, 1.0)
+    ax.set_xlabel(f"collision rate (any pair closer than {COLLISION_RADIUS:g} m), 95% Wilson")
+    n_runs = len(rows[0][1]) if rows else 0
+    ax.set_title(f"random-annulus, n = {RANDOM_N}, {n_runs} seeds each")
+    ax.grid(True, axis="x", alpha=0.3)
+    fig.savefig(path)
+
+
+# ---------------------------------------------------------------------------------------------
+# The study
+
+
+def study(config: Config) -> str:
+    """Runs everything, writes the figures, returns the markdown of all tables."""
+    out = config.out
+    out.mkdir(parents=True, exist_ok=True)
+    params = encircle.GuidanceParams()
+    paper = config.variants[0]
+    sections: list[str] = []
+    started = time.perf_counter()
+
+    def progress(items: Sequence[Any], desc: str) -> Iterable[Any]:
+        return tqdm(items, desc=desc, unit="run", file=sys.stderr, leave=False)
+
+    # 1. The four paper scenarios with the paper's parameters, figures and GIFs.
+    results: dict[str, dict[str, Any]] = {}
+    for name in progress(PAPER_SCENARIOS, "paper scenarios"):
+        traj = run(name, paper, config)
+        results[name] = analyse(traj)
+        scenario = encircle.Scenario(name)
+        title = f"{name}: {scenario.description} (paper's parameters, dt = {traj.dt:g} s)"
+        plotting.plot_overview(
+            traj, collision_radius=COLLISION_RADIUS, path=out / f"overview-{name}.png", title=title
+        )
+        if name == "paper-join":
+            plotting.plot_snapshots(
+                traj,
+                times=JOIN_SNAPSHOT_TIMES,
+                path=out / "paper-join-snapshots.png",
+                title=title,
+            )
+        if config.gif:
+            plotting.animate(
+                traj,
+                out / f"{name}.gif",
+                duration=config.gif_seconds,
+                collision_radius=COLLISION_RADIUS,
+            )
+    six = results["paper-six"]
+    sections.append(
+        "## Paper scenarios, paper's parameters\n\n"
+        f"K = {params.k:g}, lambda = {params.lam:g}, eta = {params.eta:g}, Delta ="
+        f" {params.width:g} m, r_s = {params.sensing_range:g} m, v = {params.speed:g} m/s,"
+        f" r_d = {params.radius:g} m, a_max = {params.accel_max:g} m/s^2, sign law, dt = 0.01 s,"
+        f" collision radius {COLLISION_RADIUS:g} m. Sufficient gain"
+        f" (eta v / Delta^2)(1 - r_s^2 / Delta^2) = {params.sufficient_gain():g} m/s^2; orbit"
+        f" acceleration -v^2/r_d = {params.orbit_accel():g} m/s^2.\n\n"
+        + scenario_table(results)
+        + "\n"
+        + ordering_table(results)
+        + f"\nPaper, six pursuers: start {PAPER_SIX_START}, end {PAPER_SIX_END}. encircle:"
+        f" start {six['initial_order']}"
+        f" ({'same' if six['initial_order'] == PAPER_SIX_START else 'different'}), end"
+        f" {six['final_order']}"
+        f" ({'same' if six['final_order'] == PAPER_SIX_END else 'different'}).\n"
+    )
+
+    # 2. One-factor sweeps on paper-six and the swarms; keep paper-six's runs for the figures.
+    kept: dict[str, encircle.Trajectory] = {}
+    for name in SWEEP_SCENARIOS:
+        rows = []
+        for variant in progress(config.variants, f"sweep {name}"):
+            traj = run(name, variant, config)
+            rows.append((variant, analyse(traj)))
+            if name == "paper-six":
+                kept[variant.label] = traj
+        sections.append(f"## Sweep: {name}\n\n" + sweep_table(rows))
+
+    # 3. random-annulus over seeds: a collision rate per variant.
+    random_rows = []
+    for variant in progress(config.variants, f"{RANDOM_SCENARIO} x {config.seeds} seeds"):
+        runs = [
+            analyse(run(RANDOM_SCENARIO, variant, config, seed=s, n=RANDOM_N))
+            for s in range(config.seeds)
+        ]
+        random_rows.append((variant, runs))
+    sections.append(
+        f"## Sweep: {RANDOM_SCENARIO}, n = {RANDOM_N}, seeds 0..{config.seeds - 1}\n\n"
+        + random_table(random_rows)
+    )
+    plot_collision_rates(random_rows, out / "collision-rates.png")
+
+    # 4. The boundary-layer grid on paper-six.
+    phi_rows = [
+        (phi, analyse(run("paper-six", Variant(f"phi={phi}", {"boundary_layer": phi}), config)))
+        for phi in progress(config.phi_grid, "boundary layer grid")
+    ]
+    sections.append("## Boundary layer grid: paper-six, dt = 0.01 s\n\n" + phi_table(phi_rows))
+    plot_phi_tradeoff(phi_rows, out / "boundary-layer.png")
+
+    # 5. Figures from the kept paper-six runs.
+    by_label = kept.__getitem__
+    labels = [v.label for v in config.variants]
+    sign_01, gain, phi_2, fine = labels[0], labels[1], labels[3], labels[5]
+    plot_chattering(
+        [
+            ("sign law, dt = 0.01 s", by_label(sign_01)),
+            ("sign law, dt = 0.001 s", by_label(fine)),
+            ("boundary layer phi = 2 m/s, dt = 0.01 s", by_label(phi_2)),
+        ],
+        params,
+        out / "chattering.png",
+    )
+    plot_gain(
+        by_label(sign_01),
+        by_label(gain),
+        ("K = 10", "K = 210"),
+        params.orbit_accel(),
+        out / "gain.png",
+    )
+
+    elapsed = time.perf_counter() - started
+    header = (
+        "# Reproduction study: tables\n\n"
+        "Generated by `python examples/reproduction_study.py"
+        f" --out {out}{' --quick' if config.duration is not None else ''}` with encircle"
+        f" {encircle.__version__} in {elapsed:.0f} s. Steady state = the last"
+        f" {STEADY_WINDOW:g} s; 'on S=0 at' = from when every |S_i| < {SLIDING_BAND:g} m/s;"
+        " TV(a) = sum_k |a_{k+1} - a_k| / T, mean over pursuers; '-' = never.\n"
+    )
+    return "\n".join([header, *sections])
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder")
+    parser.add_argument("--quick", action="store_true", help="tiny run: 4 s, 2 seeds, 1 s GIFs")
+    parser.add_argument("--seeds", type=int, default=50, help="random-annulus seeds, default 50")
+    parser.add_argument("--no-gif", dest="gif", action="store_false", help="skip the GIFs")
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    config = Config(out=args.out, seeds=args.seeds, gif=args.gif)
+    if args.quick:
+        config.duration = 4.0
+        config.seeds = min(args.seeds, 2)
+        config.gif_seconds = 1.0
+        config.phi_grid = (0.0, 2.0)
+    tables = study(config)
+    path = config.out / "study_tables.md"
+    path.write_text(tables)
+    print(tables)
+    print(f"wrote {path} and the figures in {config.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
