@@ -31,6 +31,8 @@ from typing import Any
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle
 from tqdm import tqdm
 
 import encircle
@@ -50,6 +52,9 @@ STEADY_WINDOW = 5.0  # [s], "steady state" = the last 5 s of a run
 # at dt = 0.01 s chatters with |S| of order K dt = 0.1 m/s, well below it.
 SLIDING_BAND = 1.0
 ZOOM_SPAN = 2.0  # [s], width of the chattering close-up
+CLOSE_SPAN = 0.1  # [s], width of the step-by-step close-up inside it
+AVOID_LOOKBACK = 3.0  # [s] before a collision in which the pair's repulsion counts as involved
+ANATOMY_SPAN = 4.0  # [s] before the collision shown in the collision anatomy figure
 GIF_SECONDS = 10.0  # [s] of animation per scenario, whatever the simulated duration
 Z95 = 1.959963984540054  # standard normal quantile for a two-sided 95 % interval
 DPI = 120
@@ -75,6 +80,8 @@ VARIANTS = (
     Variant("a_max = 20 m/s^2", {"accel_max": 20.0}),
     Variant("a_max = 30 m/s^2", {"accel_max": 30.0}),
     Variant("a_max = 100 m/s^2", {"accel_max": 100.0}),
+    # Not the paper's law: the attractive term alone, to see what the repulsion buys.
+    Variant("no avoidance (delta_i = 0)", {"avoidance": False}),
 )
 # A denser grid of phi [m/s] for the boundary-layer trade-off figure (paper-six).
 PHI_GRID = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0)
@@ -89,6 +96,8 @@ class Config:
     duration: float | None = None  # [s]; None = each scenario's own
     gif: bool = True
     gif_seconds: float = GIF_SECONDS
+    # Scenarios that get an overview figure and a GIF (drawing dominates the quick run's time).
+    drawn: Sequence[str] = PAPER_SCENARIOS
     variants: Sequence[Variant] = VARIANTS
     phi_grid: Sequence[float] = PHI_GRID
 
@@ -139,7 +148,50 @@ def analyse(traj: encircle.Trajectory) -> dict[str, Any]:
     m["nearest_sets"] = {
         i: sorted({int(j) for j in np.unique(nearest[:, i]) if j >= 0}) for i in range(traj.n)
     }
+    m["collision_kind"] = classify_collision(traj, m, nearest)
     return m
+
+
+def bearings(traj: encircle.Trajectory) -> np.ndarray:
+    """sigma_i = chi_i - theta_iT wrapped to [-pi, pi), (T+1, n) [rad]."""
+    return np.mod(traj.states[:, :, 2] - traj.los_angle + np.pi, 2.0 * np.pi) - np.pi
+
+
+def colliding_pair(traj: encircle.Trajectory, m: dict[str, Any]) -> tuple[int, int, int] | None:
+    """(sample k, i, j) of the first collision: the closest pair at the sample of first contact."""
+    t = m["first_collision_time"]
+    if t is None:
+        return None
+    k = min(traj.steps, round(t / traj.dt))
+    xy = traj.states[k, :, :2]
+    gaps = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    np.fill_diagonal(gaps, np.inf)
+    i, j = np.unravel_index(int(gaps.argmin()), gaps.shape)
+    return k, int(i), int(j)
+
+
+def classify_collision(
+    traj: encircle.Trajectory, m: dict[str, Any], nearest: np.ndarray
+) -> str | None:
+    """How the first collision came about, None without one.
+
+    ``avoiding``: one of the pair had the other as its nearest colliding pursuer within the
+    ``AVOID_LOOKBACK`` seconds before (the repulsion was acting on exactly this pair);
+    ``counter-rotating``: otherwise, one of the pair had sin(sigma) < 0 at contact (turning
+    counter-clockwise, outside the paper's standing assumption sigma in (0, pi));
+    ``unguarded``: neither (Algorithm 1 selected no one for this pair).
+    """
+    pair = colliding_pair(traj, m)
+    if pair is None:
+        return None
+    k, i, j = pair
+    window = nearest[max(0, k - round(AVOID_LOOKBACK / traj.dt)) : max(k, 1)]
+    if (window[:, i] == j).any() or (window[:, j] == i).any():
+        return "avoiding"
+    sigma = bearings(traj)[k]
+    if np.sin(sigma[i]) < 0 or np.sin(sigma[j]) < 0:
+        return "counter-rotating"
+    return "unguarded"
 
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -238,36 +290,51 @@ def sweep_table(rows: list[tuple[Variant, dict[str, Any]]]) -> str:
 
 
 def random_table(rows: list[tuple[Variant, list[dict[str, Any]]]]) -> str:
-    """Aggregates over the seeds of ``random-annulus``."""
+    """Aggregates over the seeds of ``random-annulus``.
+
+    The first row is the reference of the paired column: the median, over the seeds that both
+    the variant and the reference enclose, of the difference of their times to enclose.
+    """
     headers = [
         "variant",
         "collisions",
         "rate [95% Wilson]",
+        "avoiding / counter-rot. / unguarded",
         "min dist: min / median [m]",
         "enclosed",
         "median enclosed at [s]",
-        "mean steady a [m/s^2]",
+        "paired change [s]",
         "mean S sign changes [1/s]",
         "mean TV(a) [m/s^3]",
         "runs with reversals",
         "mean repulsion on",
     ]
+    reference = [m["time_to_enclose"] for m in rows[0][1]] if rows else []
     body = []
     for variant, runs in rows:
         n = len(runs)
         hits = sum(bool(m["collision"]) for m in runs)
         lo, hi = wilson(hits, n)
+        kinds = [m["collision_kind"] for m in runs]
         dmin = np.array([m["min_distance"] for m in runs])
         enclosed = [m["time_to_enclose"] for m in runs if m["time_to_enclose"] is not None]
+        paired = [
+            m["time_to_enclose"] - ref
+            for m, ref in zip(runs, reference, strict=True)
+            if m["time_to_enclose"] is not None and ref is not None
+        ]
         body.append(
             [
                 variant.label,
                 f"{hits}/{n}",
                 f"{hits / n:.2f} [{lo:.2f}, {hi:.2f}]",
+                " / ".join(
+                    str(kinds.count(kind)) for kind in ("avoiding", "counter-rotating", "unguarded")
+                ),
                 f"{dmin.min():.2f} / {np.median(dmin):.2f}",
                 f"{len(enclosed)}/{n}",
                 fmt(float(np.median(enclosed)) if enclosed else None),
-                f"{np.mean([m['steady_accel'] for m in runs]):.2f}",
+                f"{np.median(paired):+.2f} ({len(paired)})" if paired else "-",
                 f"{np.mean([m['sliding_sign_changes_per_second'] for m in runs]):.1f}",
                 f"{np.mean([m['tv_accel'] for m in runs]):.0f}",
                 f"{sum(m['rotation_reversals'] > 0 for m in runs)}/{n}",
@@ -316,50 +383,58 @@ def new_figure(size: tuple[float, float]) -> Figure:
     return fig
 
 
-def zoom_window(traj: encircle.Trajectory) -> slice:
-    """The step indices of the last ``ZOOM_SPAN`` seconds (steady state)."""
-    k = max(1, round(ZOOM_SPAN / traj.dt))
+def zoom_window(traj: encircle.Trajectory, span: float = ZOOM_SPAN) -> slice:
+    """The step indices of the last `span` seconds (steady state)."""
+    k = max(1, round(span / traj.dt))
     return slice(max(0, traj.steps - k), traj.steps)
 
 
 def plot_chattering(
     panels: Sequence[tuple[str, encircle.Trajectory]], params: encircle.GuidanceParams, path: Path
 ) -> None:
-    """a_1(t) and S_1(t) of P1 over the last 2 s of each run, one row per run.
+    """a_1 over the last 2 s, and a_1 and S_1 over the last 0.1 s, of each run (one row each).
 
     All runs use ``params`` but for the boundary layer or the step. Drawn as steps because the
     engine holds a constant over each step (zero-order hold).
     """
-    fig = new_figure((11.0, 2.3 * len(panels) + 0.6))
-    grid = fig.add_gridspec(len(panels), 2, width_ratios=(3, 2))
+    fig = new_figure((13.0, 2.4 * len(panels) + 0.9))
+    grid = fig.add_gridspec(len(panels), 3, width_ratios=(3, 2, 2))
     orbit = params.orbit_accel()
-    axes_a, axes_s = [], []
+    levels = (orbit - params.k, orbit + params.k)
+    first: list[Any] = [None, None, None]
     for row, (label, traj) in enumerate(panels):
-        window = zoom_window(traj)
-        t = traj.times[window]
-        ax_a = fig.add_subplot(grid[row, 0], sharex=axes_a[0] if axes_a else None)
-        ax_s = fig.add_subplot(grid[row, 1], sharex=axes_s[0] if axes_s else None)
-        ax_a.step(t, traj.accel[window, 0], where="post", lw=0.8, color="C0", label="$a_1$")
-        ax_a.axhline(orbit, color="k", ls="--", lw=1.0, label=f"orbit $-v^2/r_d$ = {orbit:g}")
-        for sign in (-1, 1):
-            ax_a.axhline(orbit + sign * params.k, color="0.5", ls=":", lw=1.0)
-        ax_a.set_ylabel("$a_1$ [m/s$^2$]")
-        ax_a.set_title(f"{label}: lateral acceleration of P1", fontsize=10, loc="left")
-        ax_a.legend(loc="upper right", fontsize=8, ncols=2)
-        ax_s.step(t, traj.sliding[window, 0], where="post", lw=0.8, color="C1")
-        ax_s.axhline(0.0, color="0.5", lw=0.8)
-        ax_s.set_ylabel("$S_1$ [m/s]")
-        ax_s.set_title("sliding variable of P1", fontsize=10, loc="left")
-        for ax in (ax_a, ax_s):
+        accel, sliding, times = traj.accel[:, 0], traj.sliding[:, 0], traj.times
+        wide = zoom_window(traj, ZOOM_SPAN)
+        close = zoom_window(traj, CLOSE_SPAN)
+        axes = [fig.add_subplot(grid[row, c], sharex=first[c]) for c in range(3)]
+        if row == 0:
+            first = axes
+        for ax, window in ((axes[0], wide), (axes[1], close)):
+            # Above the orbit line: the boundary layer's a sits exactly on it.
+            ax.step(times[window], accel[window], where="post", lw=1.2, color="C0", zorder=3)
+            ax.axhline(orbit, color="k", ls="--", lw=1.0, zorder=2)
+            for level in levels:
+                ax.axhline(level, color="0.5", ls=":", lw=1.0)
+            ax.set_ylim(levels[0] - 3.0, levels[1] + 3.0)
+            ax.set_ylabel("$a_1$ [m/s$^2$]")
+        axes[2].step(times[close], sliding[close], where="post", lw=0.8, color="C1", marker=".",
+                     ms=2)  # fmt: skip
+        axes[2].axhline(0.0, color="0.5", lw=0.8)
+        axes[2].set_ylabel("$S_1$ [m/s]")
+        axes[0].set_title(f"{label}: $a_1$, last {ZOOM_SPAN:g} s", fontsize=10, loc="left")
+        axes[1].set_title(f"$a_1$, last {CLOSE_SPAN:g} s", fontsize=10, loc="left")
+        axes[2].set_title(f"$S_1$, last {CLOSE_SPAN:g} s", fontsize=10, loc="left")
+        for ax in axes:
             ax.grid(True, alpha=0.3)
-        axes_a.append(ax_a)
-        axes_s.append(ax_s)
-    for ax in (axes_a[-1], axes_s[-1]):
-        ax.set_xlabel("time [s]")
-    fig.suptitle(
-        f"paper-six at steady state, last {ZOOM_SPAN:g} s (dotted: orbit $\\pm$ K, the sign"
-        " law's two levels)"
-    )
+            if row == len(panels) - 1:
+                ax.set_xlabel("time [s]")
+    handles = [
+        Line2D([], [], color="C0", lw=1.2, label="$a_1$ (held over each step)"),
+        Line2D([], [], color="k", ls="--", lw=1.0, label=f"orbit $-v^2/r_d$ = {orbit:g} m/s$^2$"),
+        Line2D([], [], color="0.5", ls=":", lw=1.0, label=f"orbit $\\pm$ K (K = {params.k:g})"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=9)
+    fig.suptitle("paper-six at steady state, pursuer P1 (the others look the same)")
     fig.savefig(path)
 
 
@@ -460,6 +535,158 @@ def plot_collision_rates(rows: list[tuple[Variant, list[dict[str, Any]]]], path:
     fig.savefig(path)
 
 
+def collision_anatomy(
+    traj: encircle.Trajectory, m: dict[str, Any], params: encircle.GuidanceParams
+) -> dict[str, Any]:
+    """The numbers of an ``avoiding`` collision: who avoided whom, and what the law demanded.
+
+    ``avoider`` had ``other`` as its nearest colliding pursuer from ``t_on`` (the start of the
+    last such stretch before contact) on. At that instant: the radial gap ``gap_on`` =
+    e_avoider - e_other [m], the avoider's ``sliding_on`` S [m/s], the range rate the manifold
+    S = 0 asks for, ``demand_on`` = -lambda e + (eta/Delta^2) G (e_i - e_j) [m/s] (compare with
+    |e_dot| <= v), its bearing ``sigma_on`` [rad] and, at contact, ``sigma_hit`` and ``gap_hit``.
+    """
+    k, i, j = colliding_pair(traj, m) or (0, 0, 0)
+    nearest = traj.nearest
+    look = slice(max(0, k - round(AVOID_LOOKBACK / traj.dt)), max(k, 1))
+    avoider, other = (i, j) if (nearest[look, i] == j).any() else (j, i)
+    on = np.nonzero(nearest[:k, avoider] == other)[0]
+    # The start of the last uninterrupted stretch of delta = 1 towards `other`.
+    breaks = np.nonzero(np.diff(on) > 1)[0]
+    k_on = int(on[breaks[-1] + 1] if len(breaks) else on[0])
+    err, sigma = traj.range_error, bearings(traj)
+    gap = float(err[k_on, avoider] - err[k_on, other])
+    width2 = params.width**2
+    demand = (
+        -params.lam * err[k_on, avoider]
+        + params.eta / width2 * math.exp(-(gap**2) / (2.0 * width2)) * gap
+    )
+    return {
+        "k": k,
+        "k_on": k_on,
+        "avoider": avoider,
+        "other": other,
+        "t_on": float(traj.times[k_on]),
+        "t_hit": float(traj.times[k]),
+        "gap_on": gap,
+        "gap_hit": float(err[k, avoider] - err[k, other]),
+        "sliding_on": float(traj.sliding[k_on, avoider]),
+        "demand_on": float(demand),
+        "sigma_on": float(sigma[k_on, avoider]),
+        "sigma_hit": float(sigma[k, avoider]),
+        "accel_after": float(np.median(traj.accel[k_on:k, avoider])),
+    }
+
+
+def pick_anatomy(
+    runs: Sequence[dict[str, Any]],
+    variant: Variant,
+    config: Config,
+    params: encircle.GuidanceParams,
+) -> tuple[int, encircle.Trajectory, dict[str, Any]] | None:
+    """The closest ``avoiding`` collision in which the avoider keeps turning clockwise.
+
+    Clockwise (sigma in (0, pi)) at the switch and at contact is the paper's own setting, so
+    the example cannot be blamed on a reversed pursuer; failing that, any ``avoiding`` one.
+    """
+    candidates = sorted(
+        (m["min_distance"], seed)
+        for seed, m in enumerate(runs)
+        if m["collision_kind"] == "avoiding"
+    )
+    fallback = None
+    for _, seed in candidates:
+        traj = run(RANDOM_SCENARIO, variant, config, seed=seed, n=RANDOM_N)
+        info = collision_anatomy(traj, analyse(traj), params)
+        if 0.0 < info["sigma_on"] < math.pi and 0.0 < info["sigma_hit"] < math.pi:
+            return seed, traj, info
+        fallback = fallback or (seed, traj, info)
+    return fallback
+
+
+def plot_anatomy(traj: encircle.Trajectory, info: dict[str, Any], title: str, path: Path) -> None:
+    """The last seconds before an ``avoiding`` collision: plan view and the pair's signals."""
+    a, b, k = info["avoider"], info["other"], info["k"]
+    k0 = max(0, k - round(ANATOMY_SPAN / traj.dt))
+    k1 = min(traj.steps, k + round(0.5 / traj.dt))
+    span = slice(k0, k1 + 1)
+    t = traj.times[span]
+    pair = ((a, f"P{a + 1} (avoider)", "C3"), (b, f"P{b + 1} (its C_i)", "C0"))
+    fig = new_figure((13.0, 7.5))
+    grid = fig.add_gridspec(4, 2, width_ratios=(1.0, 1.3))
+    plan = fig.add_subplot(grid[:, 0])
+    states = traj.states
+    plan.add_patch(Circle((0.0, 0.0), traj.radius, fill=False, ls="--", lw=1.0, ec="k"))
+    for idx, label, colour in pair:
+        plan.plot(states[span, idx, 0], states[span, idx, 1], color=colour, lw=1.2, label=label)
+        plan.plot(*states[k0, idx, :2], marker="s", mfc="none", mec=colour, ms=7)
+        plan.plot(*states[k, idx, :2], marker="o", color=colour, ms=7, mec="k")
+    plan.plot(*states[info["k_on"], a, :2], marker="^", color="C3", ms=9, mec="k", ls="none",
+              label="$\\delta_i$ switches on")  # fmt: skip
+    xy = states[span][:, [a, b], :2].reshape(-1, 2)
+    centre, half = (xy.min(0) + xy.max(0)) / 2.0, 0.6 * float(np.ptp(xy, axis=0).max())
+    plan.set_xlim(centre[0] - half, centre[0] + half)
+    plan.set_ylim(centre[1] - half, centre[1] + half)
+    plan.set_aspect("equal")
+    plan.set_xlabel("x [m]")
+    plan.set_ylabel("y [m]")
+    plan.set_title(f"last {ANATOMY_SPAN:g} s (square: start, circle: contact)", fontsize=10)
+    plan.legend(fontsize=8, loc="best")
+    plan.grid(True, alpha=0.3)
+
+    sigma = bearings(traj)
+    gaps = np.linalg.norm(states[span, a, :2] - states[span, b, :2], axis=-1)
+    t_step = traj.times[k0:k1]
+    rows = (
+        ("$r_{iT}$ [m]", lambda idx: (t, traj.range_error[span, idx] + traj.radius)),
+        ("$\\sigma_i$ [rad]", lambda idx: (t, sigma[span, idx])),
+        ("$a_i$ [m/s$^2$]", lambda idx: (t_step, traj.accel[k0:k1, idx])),
+    )
+    axes = []
+    for r, (ylabel, series) in enumerate(rows):
+        ax = fig.add_subplot(grid[r, 1], sharex=axes[0] if axes else None)
+        for idx, label, colour in pair:
+            ax.plot(*series(idx), color=colour, lw=1.2, label=label)
+        ax.set_ylabel(ylabel)
+        axes.append(ax)
+    axes[0].axhline(traj.radius, color="k", ls="--", lw=0.8)
+    axes[1].axhline(math.pi / 2, color="k", ls="--", lw=0.8)
+    axes[1].axhline(0.0, color="0.5", lw=0.8)
+    axes[0].legend(fontsize=8, loc="best")
+    ax = fig.add_subplot(grid[3, 1], sharex=axes[0])
+    ax.plot(t, gaps, color="k", lw=1.2)
+    ax.axhline(COLLISION_RADIUS, color="k", ls="--", lw=0.8, label="collision radius")
+    ax.set_ylim(bottom=0.0)
+    ax.set_ylabel("$r_{ij}$ [m]")
+    ax.set_xlabel("time [s]")
+    ax.legend(fontsize=8)
+    axes.append(ax)
+    for ax in axes:
+        ax.axvspan(info["t_on"], info["t_hit"], color="C3", alpha=0.1, lw=0)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("shaded: $\\delta_i = 1$ (repulsion acting)", fontsize=10, loc="left")
+    fig.suptitle(title)
+    fig.savefig(path)
+
+
+def anatomy_text(info: dict[str, Any], seed: int, params: encircle.GuidanceParams) -> str:
+    """One paragraph of the numbers of :func:`collision_anatomy`."""
+    a, b = info["avoider"] + 1, info["other"] + 1
+    inward = math.cos(info["sigma_hit"]) > math.cos(info["sigma_on"])
+    turn = "towards the target" if inward else "away from the target"
+    return (
+        f"Seed {seed}: P{a} takes P{b} as its nearest colliding pursuer at t ="
+        f" {info['t_on']:.2f} s with a radial gap e_{a} - e_{b} = {info['gap_on']:.1f} m and"
+        f" bearing sigma = {info['sigma_on']:.2f} rad; S_{a} jumps to"
+        f" {info['sliding_on']:.0f} m/s, and S = 0 would need a range rate of"
+        f" {info['demand_on']:+.0f} m/s (|e_dot| <= v = {params.speed:g} m/s). The median applied"
+        f" acceleration until contact is a = {info['accel_after']:.1f} m/s^2 (a_max ="
+        f" {params.accel_max:g}), which turns P{a} {turn}: sigma goes to"
+        f" {info['sigma_hit']:.2f} rad and the gap to"
+        f" {info['gap_hit']:.1f} m at contact, t = {info['t_hit']:.2f} s.\n"
+    )
+
+
 # ---------------------------------------------------------------------------------------------
 # The study
 
@@ -481,6 +708,8 @@ def study(config: Config) -> str:
     for name in progress(PAPER_SCENARIOS, "paper scenarios"):
         traj = run(name, paper, config)
         results[name] = analyse(traj)
+        if name not in config.drawn:
+            continue
         scenario = encircle.Scenario(name)
         title = f"{name}: {scenario.description} (paper's parameters, dt = {traj.dt:g} s)"
         plotting.plot_overview(
@@ -543,6 +772,16 @@ def study(config: Config) -> str:
         + random_table(random_rows)
     )
     plot_collision_rates(random_rows, out / "collision-rates.png")
+    anatomy = pick_anatomy(random_rows[0][1], paper, config, params)
+    if anatomy is not None:
+        seed, traj, info = anatomy
+        title = (
+            f"{RANDOM_SCENARIO}, n = {RANDOM_N}, seed {seed}, paper's parameters: P"
+            f"{info['avoider'] + 1} avoids P{info['other'] + 1} and collides with it"
+        )
+        plot_anatomy(traj, info, title, out / "collision-anatomy.png")
+        text = anatomy_text(info, seed, params)
+        sections.append("## Anatomy of an avoiding collision\n\n" + text)
 
     # 4. The boundary-layer grid on paper-six.
     phi_rows = [
@@ -588,7 +827,11 @@ def study(config: Config) -> str:
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder")
-    parser.add_argument("--quick", action="store_true", help="tiny run: 4 s, 2 seeds, 1 s GIFs")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="tiny run for the tests: 4 s, 2 seeds, 1 s GIFs, two scenarios drawn",
+    )
     parser.add_argument("--seeds", type=int, default=50, help="random-annulus seeds, default 50")
     parser.add_argument("--no-gif", dest="gif", action="store_false", help="skip the GIFs")
     return parser.parse_args(argv)
@@ -602,6 +845,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         config.seeds = min(args.seeds, 2)
         config.gif_seconds = 1.0
         config.phi_grid = (0.0, 2.0)
+        config.drawn = ("paper-six", "paper-join")
     tables = study(config)
     path = config.out / "study_tables.md"
     path.write_text(tables)

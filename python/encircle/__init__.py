@@ -22,6 +22,7 @@ from encircle._native import (
     simulate,
 )
 from encircle.exceptions import (
+    ActionError,
     ConfigError,
     EncircleError,
     NonFiniteError,
@@ -31,6 +32,8 @@ from encircle.exceptions import (
 )
 
 __all__ = [
+    "ActionError",
+    "BatchEnv",
     "ConfigError",
     "EncircleError",
     "GuidanceParams",
@@ -41,7 +44,20 @@ __all__ = [
     "Trajectory",
     "UnknownOptionError",
     "__version__",
+    "encircle_v0",
     "guidance_accel",
     "nearest_colliding",
     "simulate",
 ]
+
+
+def __getattr__(name: str) -> object:
+    # The environments need gymnasium and pettingzoo (the `env` extra); import them on first use
+    # so that the engine works without them.
+    import importlib
+
+    if name == "encircle_v0":
+        return importlib.import_module("encircle.encircle_v0")
+    if name == "BatchEnv":
+        return importlib.import_module("encircle.batch_env").BatchEnv
+    raise AttributeError(f"module 'encircle' has no attribute {name!r}")

@@ -8,6 +8,7 @@ handlers keep working; its subclasses say what kind of input was wrong.
 from __future__ import annotations
 
 __all__ = [
+    "ActionError",
     "ConfigError",
     "EncircleError",
     "NonFiniteError",
@@ -39,3 +40,7 @@ class UnknownOptionError(ConfigError):
 
 class ScenarioError(ConfigError):
     """A scenario file could not be read or parsed."""
+
+
+class ActionError(ConfigError):
+    """Actions that do not fit the environment: unknown or finished agents, missing actions."""

@@ -153,7 +153,7 @@ pub struct Scenario {
     pub layout: Layout,
 }
 
-#[derive(Deserialize)]
+#[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ScenarioFile {
     name: Option<String>,
@@ -293,6 +293,26 @@ impl Scenario {
         };
         scenario.validate()?;
         Ok(scenario)
+    }
+
+    /// The scenario as TOML text that [`Scenario::from_toml`] reads back to an equal scenario.
+    pub fn to_toml(&self) -> String {
+        let (pursuers, random_annulus) = match &self.layout {
+            Layout::Pursuers(list) => (Some(list.clone()), None),
+            Layout::RandomAnnulus(a) => (None, Some(*a)),
+        };
+        let file = ScenarioFile {
+            name: Some(self.name.clone()),
+            description: self.description.clone(),
+            target: Some(self.target),
+            params: self.params,
+            duration: Some(self.duration),
+            dt: Some(self.dt),
+            pursuers,
+            random_annulus,
+        };
+        // Serialising plain numbers and strings cannot fail.
+        toml::to_string(&file).unwrap_or_default()
     }
 
     /// Checks every number in the scenario.

@@ -133,6 +133,21 @@ impl PyScenario {
         PyTrajectory::new(py, traj)
     }
 
+    /// The scenario as TOML text (the format `Scenario.from_toml` and scenario files use).
+    fn to_toml(&self) -> String {
+        self.0.to_toml()
+    }
+
+    /// Pickling goes through the TOML text.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, String))> {
+        let from_toml = py.get_type::<Self>().getattr("from_toml")?;
+        Ok((from_toml, (self.0.to_toml(), self.0.name.clone())))
+    }
+
+    fn __eq__(&self, other: &Self) -> bool {
+        self.0 == other.0
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Scenario({:?}, n_pursuers={}, duration={})",

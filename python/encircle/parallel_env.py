@@ -1,0 +1,262 @@
+"""The encircle PettingZoo ParallelEnv (``encircle_v0``).
+
+n constant-speed unicycle pursuers (40 m/s by default) must settle on a circle of radius r_d
+(100 m) about a stationary target without colliding. Each pursuer is driven by the analytic
+sliding-mode law of Ranjan, Sinha & Cao (2024), by that law plus a learned residual
+acceleration, or by a learned acceleration alone. The physics, the law, the observations and
+the rewards are computed in Rust (``encircle._native.EnvBatch``); this class arranges calls.
+
+| Import | ``from encircle import encircle_v0`` |
+|---|---|
+| Actions | Continuous |
+| Parallel API | Yes |
+| Manual control | No |
+| Agents | ``agents = ["pursuer_0", ..., "pursuer_{n-1}"]`` |
+| Agents count | n (default 6, or the scenario's) |
+| Action shape | (1,) |
+| Action values | Box(-1, 1, (1,), float32) |
+| Observation shape | (8 + 5 k,), k = ``neighbours`` (default 4: 28) |
+| Observation values | Box(-inf, inf, float32), normalised |
+
+**Control modes** (``control``, one for all pursuers or a list, one per pursuer):
+
+- ``"analytic"``: the law drives the pursuer; its action is ignored and may be omitted;
+- ``"residual"``: a = sat(a_law + action * residual_scale), ``residual_scale`` in m/s^2;
+- ``"direct"``: a = action * accel_max.
+
+The law is evaluated at every physics step ``dt``; a learned action is held for ``decision_dt``.
+
+**Observation** of pursuer i, relative information only, as the paper's law uses. The
+neighbour block m = 0..k-1 lists the m-th nearest pursuer within r_s in pursuer i's own frame
+(x ahead, y to the left; dchi its heading minus i's), nearest first, mask 0 beyond the count:
+local traffic beyond the one pursuer the law watches.
+
+| index | meaning | why |
+|---|---|---|
+| 0 | e_i / r_d, range error | how far from the circle |
+| 1-2 | cos sigma_i, sin sigma_i, bearing to the target | direction without the wrap at +-pi |
+| 3 | 1 if a nearest colliding pursuer exists, else 0 | the law's delta_i |
+| 4 | d_ij / r_s to it | its radial separation |
+| 5 | psi_ij / pi to it | its angular spacing |
+| 6 | r_ij / r_s to it | its distance |
+| 7 | a_law / a_max | the law's command, which a residual corrects |
+| 8+5m .. 12+5m | m-th neighbour: mask, x/r_s, y/r_s, cos dchi, sin dchi | local traffic |
+
+**Reward** per pursuer and decision:
+``range_weight * (1 - min(|e_i| / r_d, 1)) - collision_penalty * collided
+- effort_weight * mean((a_i / a_max)^2)``. The range term is positive, so an early exit by
+collision never pays.
+
+**Episode end.** Truncation after ``max_time`` seconds. A collision is any pair closer than
+``collision_radius`` (closest approach inside each physics step included); ``on_collision``
+decides: ``"terminate"`` the colliding pursuers (they leave ``agents`` and the simulation),
+``"end"`` the episode for everyone, or ``"penalize"`` only.
+
+**Arguments** (keyword-only; unknown keywords are errors): ``n_pursuers``, ``scenario``
+(built-in name, TOML path or ``encircle.Scenario``; default ``"random-annulus"``),
+``control``, ``params`` (``encircle.GuidanceParams``; default the scenario's), ``residual_scale``
+[m/s^2] = 10, ``decision_dt`` [s] = 0.25, ``dt`` [s] = 0.01, ``max_time`` [s] = 120,
+``collision_radius`` [m] = 5, ``enclose_tolerance`` [m] = 2, ``neighbours`` = 4,
+``range_weight`` = 1, ``collision_penalty`` = 50, ``effort_weight`` = 0.1,
+``on_collision`` = "terminate", ``render_mode`` (None, "rgb_array" or "human").
+
+**Infos** per pursuer: ``law_accel`` and ``accel`` [m/s^2] (last physics step), ``collided``,
+``min_distance`` [m] (closest approach during the decision).
+
+**Version history**
+
+- v0: initial release.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+from pettingzoo import ParallelEnv
+
+from encircle import _native
+from encircle.exceptions import ActionError
+
+__all__ = ["EncircleParallelEnv"]
+
+RENDER_FPS = 20
+
+
+class EncircleParallelEnv(ParallelEnv, EzPickle):
+    """See the module docstring for spaces, reward, termination and arguments."""
+
+    metadata = {  # noqa: RUF012 - PettingZoo reads this class attribute
+        "name": "encircle_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": RENDER_FPS,
+        "is_parallelizable": True,
+    }
+
+    def __init__(self, *, render_mode: str | None = None, **config: Any) -> None:
+        EzPickle.__init__(self, render_mode=render_mode, **config)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(
+                f"render_mode={render_mode!r} is not supported; expected None or one of "
+                f"{self.metadata['render_modes']}"
+            )
+        self.render_mode = render_mode
+        # Episodes end under the caller's control, so the core never resets by itself.
+        self._core = _native.EnvBatch(1, autoreset_mode="disabled", **config)
+        n = self._core.n_pursuers
+        self.possible_agents = [f"pursuer_{i}" for i in range(n)]
+        self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        self._needs_action = [mode != "analytic" for mode in self._core.control]
+        self._actions = np.zeros((1, n))
+        self._renderer: Any = None
+        self._window: Any = None
+
+    @functools.cache  # noqa: B019 - the same object for every call, as the API requires
+    def observation_space(self, agent: str) -> spaces.Box:
+        return spaces.Box(-np.inf, np.inf, (self._core.obs_dim,), np.float32)
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    @property
+    def core(self) -> _native.EnvBatch:
+        """The native batch of one environment underneath."""
+        return self._core
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        self._core.reset(seed)
+        self.agents = list(self.possible_agents)
+        if self._renderer is not None:
+            self._renderer.reset()
+        obs = self._core.obs[0]
+        observations = {a: obs[i].copy() for a, i in self._index.items()}
+        return observations, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            raise ActionError("step() called on a finished episode: call reset() first")
+        self._actions.fill(0.0)
+        live = set(self.agents)
+        for agent, action in actions.items():
+            i = self._index.get(agent)
+            if i is None:
+                raise ActionError(
+                    f"unknown agent {agent!r}; agents are {self.possible_agents[0]!r} ... "
+                    f"{self.possible_agents[-1]!r}"
+                )
+            if agent not in live:
+                raise ActionError(f"action for {agent!r}, which is done: act only for env.agents")
+            if action is None:
+                continue
+            value = np.asarray(action, dtype=np.float64)
+            if value.size != 1:
+                raise ActionError(
+                    f"action of {agent!r} has shape {value.shape}; expected (1,) or a scalar"
+                )
+            self._actions[0, i] = value.reshape(())
+        missing = [
+            a for a in self.agents if self._needs_action[self._index[a]] and a not in actions
+        ]
+        if missing:
+            raise ActionError(f"no action for {missing}: pursuers under learned control need one")
+        self._core.step(self._actions)
+
+        core = self._core
+        obs, rew, term, trunc = core.obs[0], core.rewards[0], core.terminated[0], core.truncated[0]
+        coll, dist, accel, law = (
+            core.collided[0],
+            core.min_distance[0],
+            core.accel[0],
+            core.law_accel[0],
+        )
+        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        for agent in self.agents:
+            i = self._index[agent]
+            observations[agent] = obs[i].copy()
+            rewards[agent] = float(rew[i])
+            terminations[agent] = bool(term[i])
+            truncations[agent] = bool(trunc[i])
+            infos[agent] = {
+                "law_accel": float(law[i]),
+                "accel": float(accel[i]),
+                "collided": bool(coll[i]),
+                "min_distance": float(dist[i]),
+            }
+        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """Global state for centralised critics: [x, y, cos chi, sin chi] of every pursuer,
+        positions relative to the target over r_d (float32, shape (4 n,))."""
+        states = self._core.states()[0]
+        tx, ty = self._core.target(0)
+        radius = self._core.params.radius
+        out = np.column_stack(
+            [
+                (states[:, 0] - tx) / radius,
+                (states[:, 1] - ty) / radius,
+                np.cos(states[:, 2]),
+                np.sin(states[:, 2]),
+            ]
+        )
+        return out.astype(np.float32).ravel()
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        frame = self._frame()
+        if self.render_mode == "rgb_array":
+            return frame
+        self._show(frame)
+        return None
+
+    def _frame(self) -> np.ndarray:
+        from encircle.render import Renderer
+
+        if self._renderer is None:
+            p = self._core.params
+            self._renderer = Renderer(
+                radius=p.radius,
+                sensing_range=p.sensing_range,
+                collision_radius=self._core.collision_radius,
+            )
+        states = self._core.states()[0]
+        alive = np.array(self._core.active(0))
+        return self._renderer.draw(
+            states[:, :2],
+            states[:, 2],
+            np.array(self._core.target(0)),
+            alive=alive,
+            highlight=self._core.collided[0].copy(),
+        )
+
+    def _show(self, frame: np.ndarray) -> None:
+        """Shows the frame in a matplotlib window; a no-op on non-interactive backends."""
+        import matplotlib
+        import matplotlib.pyplot as plt
+
+        if not matplotlib.get_backend().lower().startswith(("qt", "tk", "gtk", "wx", "macosx")):
+            return
+        if self._window is None:
+            _fig, ax = plt.subplots()
+            ax.set_axis_off()
+            self._window = ax.imshow(frame)
+        else:
+            self._window.set_data(frame)
+        plt.pause(1.0 / RENDER_FPS)
+
+    def close(self) -> None:
+        if self._window is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._window.figure)
+            self._window = None

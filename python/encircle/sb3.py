@@ -1,0 +1,137 @@
+"""A native stable-baselines3 ``VecEnv`` over the batched engine, with parameter sharing.
+
+``EncircleVecEnv(num_envs, **config)`` simulates ``num_envs`` environments of n pursuers and
+presents each (environment, pursuer) pair as one SB3 slot, so SB3 sees ``num_envs * n``
+environments sharing one policy, the layout SuperSuit's ``pettingzoo_env_to_vec_env`` gives.
+Slot k is pursuer ``k % n`` of environment ``k // n``.
+
+Unlike SuperSuit (PettingZoo issue #1126), the infos of a finished slot carry
+``terminal_observation`` and ``TimeLimit.truncated`` (truncated and not terminated), so PPO
+bootstraps at time limits, plus ``episode`` = {"r": return, "l": length} for SB3's logger.
+
+A pursuer that terminates before the rest of its environment (``on_collision="terminate"``) is
+done for SB3 at once; until its environment restarts, its slot shows zero observations and zero
+rewards and its actions are ignored (SuperSuit's "black death").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from encircle import _native
+
+__all__ = ["EncircleVecEnv"]
+
+
+class EncircleVecEnv(VecEnv):
+    """``EncircleVecEnv(num_envs, **config)``: the keywords of ``encircle_v0.parallel_env``
+    (except ``render_mode``, see below) plus ``threads``; autoreset is always same-step."""
+
+    def __init__(self, num_envs: int, *, render_mode: str | None = None, **config: Any) -> None:
+        if "autoreset_mode" in config:
+            raise TypeError("EncircleVecEnv always autoresets in the same step (as SB3 expects)")
+        self._core = _native.EnvBatch(num_envs, autoreset_mode="same-step", **config)
+        self.n_pursuers = self._core.n_pursuers
+        d = self._core.obs_dim
+        self.render_mode = render_mode  # read by VecEnv.__init__
+        super().__init__(
+            num_envs * self.n_pursuers,
+            spaces.Box(-np.inf, np.inf, (d,), np.float32),
+            spaces.Box(-1.0, 1.0, (1,), np.float32),
+        )
+        self._actions: np.ndarray | None = None
+        self._returns = np.zeros(self.num_envs)
+        self._lengths = np.zeros(self.num_envs, dtype=np.int64)
+        self._renderers: dict[int, Any] = {}
+
+    @property
+    def core(self) -> _native.EnvBatch:
+        return self._core
+
+    def reset(self) -> np.ndarray:
+        seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
+        self._core.reset(seed)
+        self._reset_seeds()
+        self._reset_options()
+        self._returns.fill(0.0)
+        self._lengths.fill(0)
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return self._core.obs.reshape(self.num_envs, -1).copy()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=np.float64).reshape(-1, self.n_pursuers)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        core = self._core
+        alive_before = core.alive.reshape(-1).copy()
+        core.step(self._actions)
+        obs = core.obs.reshape(self.num_envs, -1).copy()
+        rewards = core.rewards.reshape(-1).copy()
+        terminated = core.terminated.reshape(-1)
+        truncated = core.truncated.reshape(-1)
+        dones = (terminated | truncated) & alive_before
+        self._returns += rewards
+        self._lengths += alive_before
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        reset_envs = core.reset_done
+        final = core.final_obs.reshape(self.num_envs, -1)
+        for k in np.flatnonzero(dones):
+            env_reset = bool(reset_envs[k // self.n_pursuers])
+            infos[k] = {
+                "terminal_observation": (final[k] if env_reset else obs[k]).copy(),
+                "TimeLimit.truncated": bool(truncated[k] and not terminated[k]),
+                "episode": {"r": float(self._returns[k]), "l": int(self._lengths[k])},
+            }
+            if not env_reset:
+                obs[k] = 0.0
+            self._returns[k] = 0.0
+            self._lengths[k] = 0
+        # Slots whose pursuer left earlier and whose environment goes on: black death.
+        dead = ~core.alive.reshape(-1) & ~dones
+        obs[dead] = 0.0
+        rewards[dead] = 0.0
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        self._renderers.clear()
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """One frame per slot: the frame of the slot's environment."""
+        frames = [self._frame(e) for e in range(self._core.num_envs)]
+        return [frames[k // self.n_pursuers] for k in range(self.num_envs)]
+
+    def _frame(self, env: int) -> np.ndarray:
+        from encircle.render import Renderer
+
+        renderer = self._renderers.get(env)
+        if renderer is None:
+            p = self._core.params
+            renderer = Renderer(radius=p.radius, sensing_range=p.sensing_range)
+            self._renderers[env] = renderer
+        states = self._core.states()[env]
+        return renderer.draw(
+            states[:, :2],
+            states[:, 2],
+            np.array(self._core.target(env)),
+            alive=np.array(self._core.active(env)),
+        )
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *args: Any, indices: VecEnvIndices = None, **kwargs: Any
+    ) -> list[Any]:
+        result = getattr(self, method_name)(*args, **kwargs)
+        return [result] * len(self._get_indices(indices))
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))

@@ -1,0 +1,99 @@
+"""The batched array API: shapes, persistent buffers, autoreset, seeds and determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import encircle
+from encircle.exceptions import ConfigError, ShapeError
+
+
+def test_shapes_dtypes_and_persistent_buffers():
+    env = encircle.BatchEnv(5, n_pursuers=4, control="residual")
+    obs, infos = env.reset(seed=0)
+    assert obs.shape == (5, 4, 28) and obs.dtype == np.float32
+    assert env.single_observation_space.shape == (28,)
+    first = obs
+    obs, rew, term, trunc, infos = env.step(np.zeros((5, 4)))
+    assert obs is first  # written in place
+    assert rew.shape == term.shape == trunc.shape == (5, 4)
+    assert rew.dtype == np.float32 and term.dtype == bool
+    assert infos["final_obs"].shape == (5, 4, 28)
+    assert env.metadata["autoreset_mode"] == "same-step"
+    env.step(np.zeros((5, 4, 1)))  # a trailing action axis is accepted
+
+
+def test_same_step_autoreset_keeps_the_last_observation():
+    env = encircle.BatchEnv(3, n_pursuers=2, decision_dt=0.5, max_time=2.0)
+    env.reset(seed=4)
+    for _ in range(3):
+        env.step(None)
+    before = env.core.obs.copy()
+    obs, _rew, term, trunc, infos = env.step(None)
+    assert trunc.all() and not term.any()
+    assert infos["reset_done"].all() and infos["alive"].all()
+    assert env.core.elapsed == [0, 0, 0]
+    # The final observation is not the first of the new episode.
+    assert not np.array_equal(infos["final_obs"], obs)
+    assert not np.array_equal(infos["final_obs"], before)
+
+
+def test_disabled_autoreset_waits_for_reset_env():
+    env = encircle.BatchEnv(
+        2, n_pursuers=2, decision_dt=0.5, max_time=1.0, autoreset_mode="disabled"
+    )
+    env.reset(seed=0)
+    env.step(None)
+    _, _, _, trunc, infos = env.step(None)
+    assert trunc.all() and not infos["alive"].any() and not infos["reset_done"].any()
+    env.reset_env(1, seed=3)
+    assert env.core.alive.tolist() == [[False, False], [True, True]]
+
+
+def test_environment_e_is_the_same_whatever_the_batch():
+    small, big = encircle.BatchEnv(2, threads=1), encircle.BatchEnv(7, threads=2)
+    a, _ = small.reset(seed=9)
+    b, _ = big.reset(seed=9)
+    np.testing.assert_array_equal(a, b[:2])
+    for _ in range(40):
+        small.step(None)
+        big.step(None)
+    np.testing.assert_array_equal(small.core.obs, big.core.obs[:2])
+    np.testing.assert_array_equal(small.core.rewards, big.core.rewards[:2])
+    # A list of seeds gives each environment the stream of a single environment.
+    single = encircle.BatchEnv(1)
+    listed = encircle.BatchEnv(3)
+    one, _ = single.reset(seed=5)
+    many, _ = listed.reset(seed=[1, 5, 2])
+    np.testing.assert_array_equal(one[0], many[1])
+
+
+def test_bad_input():
+    env = encircle.BatchEnv(2, n_pursuers=3, control="direct")
+    env.reset(seed=0)
+    with pytest.raises(ShapeError, match=r"`actions` has shape"):
+        env.step(np.zeros((3, 2)))
+    bad = np.zeros((2, 3))
+    bad[1, 2] = np.inf
+    with pytest.raises(encircle.NonFiniteError, match="index 5"):
+        env.step(bad)
+    with pytest.raises(ConfigError, match="`seed`"):
+        env.reset(seed=[1, 2, 3])
+    with pytest.raises(ConfigError, match="`num_envs` = 0"):
+        encircle.BatchEnv(0)
+    with pytest.raises(ConfigError, match="`env` = 5"):
+        env.reset_env(5)
+
+
+def test_analytic_batch_matches_single_runs():
+    """Each environment of an analytic batch is the engine's recorded run of its start."""
+    env = encircle.BatchEnv(3, scenario="random-annulus", decision_dt=0.01, max_time=1.0)
+    env.reset(seed=2)
+    starts = env.core.states().copy()
+    for _ in range(50):
+        env.step(None)
+    params = encircle.GuidanceParams()
+    for e in range(3):
+        traj = encircle.simulate(starts[e], params, steps=50)
+        np.testing.assert_array_equal(env.core.states()[e], traj.states[-1])
