@@ -54,6 +54,7 @@ SLIDING_BAND = 1.0
 ZOOM_SPAN = 2.0  # [s], width of the chattering close-up
 CLOSE_SPAN = 0.1  # [s], width of the step-by-step close-up inside it
 AVOID_LOOKBACK = 3.0  # [s] before a collision in which the pair's repulsion counts as involved
+KNIFE_EDGE = 1e-6  # [m], a radial gap this small at a switch-on of delta_i is round-off
 ANATOMY_SPAN = 4.0  # [s] before the collision shown in the collision anatomy figure
 GIF_SECONDS = 10.0  # [s] of animation per scenario, whatever the simulated duration
 Z95 = 1.959963984540054  # standard normal quantile for a two-sided 95 % interval
@@ -100,6 +101,7 @@ class Config:
     drawn: Sequence[str] = PAPER_SCENARIOS
     variants: Sequence[Variant] = VARIANTS
     phi_grid: Sequence[float] = PHI_GRID
+    command: str = "python examples/reproduction_study.py"  # as run, for the tables' header
 
 
 def run(
@@ -149,7 +151,23 @@ def analyse(traj: encircle.Trajectory) -> dict[str, Any]:
         i: sorted({int(j) for j in np.unique(nearest[:, i]) if j >= 0}) for i in range(traj.n)
     }
     m["collision_kind"] = classify_collision(traj, m, nearest)
+    m["knife_edge_switches"] = knife_edge_switches(nearest, error)
     return m
+
+
+def knife_edge_switches(nearest: np.ndarray, error: np.ndarray) -> int:
+    """Switch-ons of delta_i decided by round-off: |e_i - e_j| < ``KNIFE_EDGE`` at the switch.
+
+    Algorithm 1 needs d_ij = e_i - e_j > 0. Two pursuers that have both converged onto the
+    circle have d_ij of the order of the floating-point error, so its sign is an accident.
+    """
+    on = nearest >= 0
+    starts = np.zeros_like(on)
+    starts[0] = on[0]
+    starts[1:] = on[1:] & ~on[:-1]
+    ks, owners = np.nonzero(starts)
+    gaps = error[ks, owners] - error[ks, nearest[ks, owners]]
+    return int((np.abs(gaps) < KNIFE_EDGE).sum())
 
 
 def bearings(traj: encircle.Trajectory) -> np.ndarray:
@@ -175,11 +193,12 @@ def classify_collision(
 ) -> str | None:
     """How the first collision came about, None without one.
 
-    ``avoiding``: one of the pair had the other as its nearest colliding pursuer within the
-    ``AVOID_LOOKBACK`` seconds before (the repulsion was acting on exactly this pair);
+    ``selected``: one of the pair had the other as its nearest colliding pursuer within the
+    ``AVOID_LOOKBACK`` seconds before (Algorithm 1 picked exactly this pair, so with avoidance
+    on the repulsion was acting on it; without, the choice is computed but not used);
     ``counter-rotating``: otherwise, one of the pair had sin(sigma) < 0 at contact (turning
     counter-clockwise, outside the paper's standing assumption sigma in (0, pi));
-    ``unguarded``: neither (Algorithm 1 selected no one for this pair).
+    ``neither``: Algorithm 1 selected neither for the other and both turned clockwise.
     """
     pair = colliding_pair(traj, m)
     if pair is None:
@@ -187,11 +206,11 @@ def classify_collision(
     k, i, j = pair
     window = nearest[max(0, k - round(AVOID_LOOKBACK / traj.dt)) : max(k, 1)]
     if (window[:, i] == j).any() or (window[:, j] == i).any():
-        return "avoiding"
+        return "selected"
     sigma = bearings(traj)[k]
     if np.sin(sigma[i]) < 0 or np.sin(sigma[j]) < 0:
         return "counter-rotating"
-    return "unguarded"
+    return "neither"
 
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -206,7 +225,10 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # At k = 0 (k = n) the bound is exactly 0 (1); say so rather than print round-off.
+    lo = 0.0 if k == 0 else max(0.0, centre - half)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return lo, hi
 
 
 # ---------------------------------------------------------------------------------------------
@@ -236,6 +258,7 @@ def markdown(headers: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
 # (key, header, format) of the per-run columns shared by the scenario and sweep tables.
 RUN_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("collision", "collision", ""),
+    ("first_collision_time", "first contact [s]", ".2f"),
     ("min_distance", "min dist [m]", ".2f"),
     ("time_to_enclose", "enclosed at [s]", ".2f"),
     ("reach_time", "on S=0 at [s]", ".2f"),
@@ -247,6 +270,7 @@ RUN_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("tv_accel", "TV(a) [m/s^3]", ".0f"),
     ("rotation_reversals", "reversals", ""),
     ("repulsion_activations", "repulsion on", ""),
+    ("knife_edge_switches", "knife-edge on", ""),
 )
 
 
@@ -284,9 +308,11 @@ def ordering_table(results: dict[str, dict[str, Any]]) -> str:
 
 
 def sweep_table(rows: list[tuple[Variant, dict[str, Any]]]) -> str:
-    """One scenario under every variant."""
-    headers = ["variant", *(h for _, h, _ in RUN_COLUMNS)]
-    return markdown(headers, ([v.label, *run_cells(m)] for v, m in rows))
+    """One scenario under every variant; with at most six pursuers also the final order."""
+    orders = all(m["pursuers"] <= 6 for _, m in rows)
+    headers = ["variant", *(h for _, h, _ in RUN_COLUMNS)] + (["final order"] if orders else [])
+    body = ([v.label, *run_cells(m)] + ([m["final_order"]] if orders else []) for v, m in rows)
+    return markdown(headers, body)
 
 
 def random_table(rows: list[tuple[Variant, list[dict[str, Any]]]]) -> str:
@@ -299,8 +325,9 @@ def random_table(rows: list[tuple[Variant, list[dict[str, Any]]]]) -> str:
         "variant",
         "collisions",
         "rate [95% Wilson]",
-        "avoiding / counter-rot. / unguarded",
+        "kind: C_i pair / counter-rot. / neither",
         "min dist: min / median [m]",
+        "closer than 1 m",
         "enclosed",
         "median enclosed at [s]",
         "paired change [s]",
@@ -308,6 +335,7 @@ def random_table(rows: list[tuple[Variant, list[dict[str, Any]]]]) -> str:
         "mean TV(a) [m/s^3]",
         "runs with reversals",
         "mean repulsion on",
+        "runs with knife-edge switch-ons",
     ]
     reference = [m["time_to_enclose"] for m in rows[0][1]] if rows else []
     body = []
@@ -329,9 +357,10 @@ def random_table(rows: list[tuple[Variant, list[dict[str, Any]]]]) -> str:
                 f"{hits}/{n}",
                 f"{hits / n:.2f} [{lo:.2f}, {hi:.2f}]",
                 " / ".join(
-                    str(kinds.count(kind)) for kind in ("avoiding", "counter-rotating", "unguarded")
+                    str(kinds.count(kind)) for kind in ("selected", "counter-rotating", "neither")
                 ),
                 f"{dmin.min():.2f} / {np.median(dmin):.2f}",
+                f"{int((dmin < 1.0).sum())}/{n}",
                 f"{len(enclosed)}/{n}",
                 fmt(float(np.median(enclosed)) if enclosed else None),
                 f"{np.median(paired):+.2f} ({len(paired)})" if paired else "-",
@@ -339,6 +368,7 @@ def random_table(rows: list[tuple[Variant, list[dict[str, Any]]]]) -> str:
                 f"{np.mean([m['tv_accel'] for m in runs]):.0f}",
                 f"{sum(m['rotation_reversals'] > 0 for m in runs)}/{n}",
                 f"{np.mean([m['repulsion_activations'] for m in runs]):.1f}",
+                f"{sum(m['knife_edge_switches'] > 0 for m in runs)}/{n}",
             ]
         )
     return markdown(headers, body)
@@ -538,7 +568,7 @@ def plot_collision_rates(rows: list[tuple[Variant, list[dict[str, Any]]]], path:
 def collision_anatomy(
     traj: encircle.Trajectory, m: dict[str, Any], params: encircle.GuidanceParams
 ) -> dict[str, Any]:
-    """The numbers of an ``avoiding`` collision: who avoided whom, and what the law demanded.
+    """The numbers of a ``selected`` collision: who avoided whom, and what the law demanded.
 
     ``avoider`` had ``other`` as its nearest colliding pursuer from ``t_on`` (the start of the
     last such stretch before contact) on. At that instant: the radial gap ``gap_on`` =
@@ -584,15 +614,15 @@ def pick_anatomy(
     config: Config,
     params: encircle.GuidanceParams,
 ) -> tuple[int, encircle.Trajectory, dict[str, Any]] | None:
-    """The closest ``avoiding`` collision in which the avoider keeps turning clockwise.
+    """The closest ``selected`` collision in which the avoider keeps turning clockwise.
 
     Clockwise (sigma in (0, pi)) at the switch and at contact is the paper's own setting, so
-    the example cannot be blamed on a reversed pursuer; failing that, any ``avoiding`` one.
+    the example cannot be blamed on a reversed pursuer; failing that, any ``selected`` one.
     """
     candidates = sorted(
         (m["min_distance"], seed)
         for seed, m in enumerate(runs)
-        if m["collision_kind"] == "avoiding"
+        if m["collision_kind"] == "selected"
     )
     fallback = None
     for _, seed in candidates:
@@ -605,7 +635,7 @@ def pick_anatomy(
 
 
 def plot_anatomy(traj: encircle.Trajectory, info: dict[str, Any], title: str, path: Path) -> None:
-    """The last seconds before an ``avoiding`` collision: plan view and the pair's signals."""
+    """The last seconds before a ``selected`` collision: plan view and the pair's signals."""
     a, b, k = info["avoider"], info["other"], info["k"]
     k0 = max(0, k - round(ANATOMY_SPAN / traj.dt))
     k1 = min(traj.steps, k + round(0.5 / traj.dt))
@@ -757,6 +787,15 @@ def study(config: Config) -> str:
             rows.append((variant, analyse(traj)))
             if name == "paper-six":
                 kept[variant.label] = traj
+            drawn = name in config.drawn
+            if drawn and name == "swarm-20" and not variant.changes.get("avoidance", True):
+                # The contrast to overview-swarm-20.png: the same start without the repulsion.
+                plotting.plot_overview(
+                    traj,
+                    collision_radius=COLLISION_RADIUS,
+                    path=out / "overview-swarm-20-no-avoidance.png",
+                    title=f"swarm-20 with the repulsive term switched off (dt = {traj.dt:g} s)",
+                )
         sections.append(f"## Sweep: {name}\n\n" + sweep_table(rows))
 
     # 3. random-annulus over seeds: a collision rate per variant.
@@ -815,11 +854,11 @@ def study(config: Config) -> str:
     elapsed = time.perf_counter() - started
     header = (
         "# Reproduction study: tables\n\n"
-        "Generated by `python examples/reproduction_study.py"
-        f" --out {out}{' --quick' if config.duration is not None else ''}` with encircle"
+        f"Generated by `{config.command}` with encircle"
         f" {encircle.__version__} in {elapsed:.0f} s. Steady state = the last"
         f" {STEADY_WINDOW:g} s; 'on S=0 at' = from when every |S_i| < {SLIDING_BAND:g} m/s;"
-        " TV(a) = sum_k |a_{k+1} - a_k| / T, mean over pursuers; '-' = never.\n"
+        " TV(a) = sum_k |a_{k+1} - a_k| / T, mean over pursuers; 'repulsion on' = switch-ons of"
+        f" delta_i, 'knife-edge on' = those with |e_i - e_j| < {KNIFE_EDGE:g} m; '-' = never.\n"
     )
     return "\n".join([header, *sections])
 
@@ -839,7 +878,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
-    config = Config(out=args.out, seeds=args.seeds, gif=args.gif)
+    flags = [f"--out {args.out}"] + ["--quick"] * args.quick + ["--no-gif"] * (not args.gif)
+    if args.seeds != 50:
+        flags.append(f"--seeds {args.seeds}")
+    command = " ".join(["python examples/reproduction_study.py", *flags])
+    config = Config(out=args.out, seeds=args.seeds, gif=args.gif, command=command)
     if args.quick:
         config.duration = 4.0
         config.seeds = min(args.seeds, 2)

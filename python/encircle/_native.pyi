@@ -167,6 +167,8 @@ class EnvBatch:
         range_weight: float = 1.0,
         collision_penalty: float = 50.0,
         effort_weight: float = 0.1,
+        proximity_weight: float = 0.0,
+        proximity_radius: float = 20.0,
         on_collision: str = "terminate",
         autoreset_mode: str = "same-step",
         threads: int = 0,

@@ -3,6 +3,8 @@
 ``encircle run SCENARIO`` runs one scenario (a built-in name or a TOML file) under the
 sliding-mode law, prints its metrics and writes ``metrics.json`` and a figure (and a GIF with
 ``--gif``). ``encircle reproduce`` does that for the four paper scenarios, with a progress bar.
+``encircle eval --controller C --scenario S --episodes N --seed K`` runs a Monte Carlo
+collision-rate evaluation (see :mod:`encircle.evaluation`).
 """
 
 from __future__ import annotations
@@ -141,6 +143,26 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--accel-max", type=float, help="saturation a_max [m/s^2]")
     run.add_argument("--no-avoidance", action="store_true", help="switch the repulsion off")
 
+    evaluate = commands.add_parser(
+        "eval", help="Monte Carlo collision-rate evaluation of a controller on seeded episodes"
+    )
+    evaluate.add_argument(
+        "--controller",
+        default="sliding-mode",
+        help="sliding-mode, no-avoidance, or a policy.zip saved by encircle.training",
+    )
+    evaluate.add_argument("--scenario", default="random-annulus", help="built-in or TOML file")
+    evaluate.add_argument("--episodes", type=int, default=100)
+    evaluate.add_argument("--seed", type=int, default=0, help="first seed; episodes use seed..")
+    evaluate.add_argument("--n-pursuers", type=int, help="number of pursuers (random scenarios)")
+    evaluate.add_argument("--max-time", type=float, default=120.0, help="episode length [s]")
+    evaluate.add_argument("--collision-radius", type=float, default=5.0, help="[m], default 5")
+    evaluate.add_argument(
+        "--enclose-tolerance", type=float, default=2.0, help="|e_i| tolerance [m], default 2"
+    )
+    evaluate.add_argument("--batch", type=int, default=64, help="episodes simulated at once")
+    evaluate.add_argument("--out", type=Path, help="folder for report.json, episodes.json, .md")
+
     reproduce = commands.add_parser("reproduce", help="the four paper scenarios, all outputs")
     _add_run_options(reproduce)
     reproduce.set_defaults(gif=True)
@@ -170,6 +192,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 mp4=args.mp4,
             )
             print(format_metrics({k: v for k, v in metrics.items() if k != "params"}))
+        elif args.command == "eval":
+            written = evaluate_command(args)
         else:
             written = reproduce(args)
     except encircle.EncircleError as err:
@@ -178,6 +202,46 @@ def main(argv: Sequence[str] | None = None) -> int:
     for path in written:
         print(f"wrote {path}")
     return 0
+
+
+def evaluate_command(args: argparse.Namespace) -> list[Path]:
+    """`encircle eval`: runs the episodes with a progress bar, prints and writes the report."""
+    from tqdm import tqdm
+
+    from encircle import evaluation
+
+    controller = evaluation.load_controller(args.controller)
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    with tqdm(total=len(seeds), desc=controller.name, unit="episode") as bar:
+        records = evaluation.run_episodes(
+            controller,
+            seeds,
+            scenario=args.scenario,
+            n_pursuers=args.n_pursuers,
+            max_time=args.max_time,
+            collision_radius=args.collision_radius,
+            enclose_tolerance=args.enclose_tolerance,
+            batch=args.batch,
+            progress=bar.update,
+        )
+    result = evaluation.report(
+        records,
+        scenario=args.scenario,
+        first_seed=args.seed,
+        max_time=args.max_time,
+        collision_radius=args.collision_radius,
+        enclose_tolerance=args.enclose_tolerance,
+    )
+    table = evaluation.report_markdown([result])
+    print(table)
+    if args.out is None:
+        return []
+    args.out.mkdir(parents=True, exist_ok=True)
+    written = [args.out / "report.json", args.out / "episodes.json", args.out / "report.md"]
+    written[0].write_text(json.dumps(_json_safe(result), indent=2) + "\n")
+    written[1].write_text(json.dumps(evaluation.records_to_json(records), indent=1) + "\n")
+    written[2].write_text(table)
+    return written
 
 
 def reproduce(args: argparse.Namespace) -> list[Path]:

@@ -44,8 +44,9 @@ local traffic beyond the one pursuer the law watches.
 
 **Reward** per pursuer and decision:
 ``range_weight * (1 - min(|e_i| / r_d, 1)) - collision_penalty * collided
-- effort_weight * mean((a_i / a_max)^2)``. The range term is positive, so an early exit by
-collision never pays.
+- effort_weight * mean((a_i / a_max)^2) - proximity_weight * max(0, 1 - d_i / proximity_radius)^2``
+with d_i the pursuer's closest approach to any other during the decision. The range term is
+positive, so an early exit by collision never pays; the near-miss term is off by default.
 
 **Episode end.** Truncation after ``max_time`` seconds. A collision is any pair closer than
 ``collision_radius`` (closest approach inside each physics step included); ``on_collision``
@@ -58,6 +59,7 @@ decides: ``"terminate"`` the colliding pursuers (they leave ``agents`` and the s
 [m/s^2] = 10, ``decision_dt`` [s] = 0.25, ``dt`` [s] = 0.01, ``max_time`` [s] = 120,
 ``collision_radius`` [m] = 5, ``enclose_tolerance`` [m] = 2, ``neighbours`` = 4,
 ``range_weight`` = 1, ``collision_penalty`` = 50, ``effort_weight`` = 0.1,
+``proximity_weight`` = 0, ``proximity_radius`` [m] = 20,
 ``on_collision`` = "terminate", ``render_mode`` (None, "rgb_array" or "human").
 
 **Infos** per pursuer: ``law_accel`` and ``accel`` [m/s^2] (last physics step), ``collided``,

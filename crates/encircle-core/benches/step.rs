@@ -1,39 +1,95 @@
-//! Criterion benchmarks of the batched step and of the nearest-colliding-pursuer query.
+//! Benchmarks of the batched step and of the nearest-colliding-pursuer query.
 //!
-//! `cargo bench -p encircle-core` prints time per batched step; agent-steps/s = E n / time.
+//! Two modes share this binary:
+//!
+//! - `cargo bench -p encircle-core --bench step` runs the criterion benchmarks: the batched step
+//!   (`batched_step/E{E}xn{n}_threads{t}`, throughput in agent-steps) and the
+//!   nearest-colliding query (`nearest_colliding/{brute,grid}/n{n}`, throughput in pursuers
+//!   queried, grid rebuild included).
+//! - `cargo bench -p encircle-core --bench step -- --agent-steps [--seconds S] [--repeat R]
+//!   [--quick]` prints agent-steps/s directly, one JSON object per line, which
+//!   `benchmarks/run.py` parses: the (E, n) grid at one thread and all threads, a
+//!   decomposition of one step (the bare law + arc against the full step with its metrics),
+//!   the nearest-colliding query brute force against grid, and the one-environment swarm
+//!   scaling (n up to 4000) under each search method.
+//!
+//! Every figure is the best of `R` timed runs of at least `S` seconds each (the least disturbed
+//! by other load on a shared machine). Episodes are `random-annulus` (pursuers 200-700 m from
+//! the target) under the analytic law at dt = 0.01 s; environments are reset every 12000 steps
+//! (the scenario's 120 s), resets included in the time.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::{BenchmarkId, Criterion, Throughput};
 use encircle_core::batch::{BatchConfig, BatchSim};
-use encircle_core::guidance::GuidanceParams;
-use encircle_core::scenario::Scenario;
+use encircle_core::geometry::Relative;
+use encircle_core::guidance::{law_for, GuidanceParams};
+use encircle_core::kinematics::{advance, PursuerState, TargetState};
+use encircle_core::neighbours::{NeighbourSearch, Positions, SearchMethod};
+use encircle_core::scenario::{env_rng, Scenario};
 
-fn batch(num_envs: usize, n: usize, threads: usize) -> BatchSim {
-    let scenario = Scenario::builtin("random-annulus")
+/// Physics steps of one `random-annulus` episode (120 s at dt = 0.01 s).
+const EPISODE_STEPS: u64 = 12_000;
+
+fn annulus(n: usize) -> Scenario {
+    Scenario::builtin("random-annulus")
         .unwrap()
         .with_num_pursuers(n)
-        .unwrap();
+        .unwrap()
+}
+
+/// A `random-annulus` layout of `n` pursuers whose outer radius grows with n so that the
+/// density stays that of the built-in annulus (200-700 m) with 100 pursuers.
+fn constant_density(n: usize) -> Scenario {
+    let (inner, outer): (f64, f64) = (200.0, 700.0);
+    let r = (inner * inner + (outer * outer - inner * inner) * n as f64 / 100.0).sqrt();
+    let text = format!("[random_annulus]\nn = {n}\nrange = [{inner:.1}, {r:.3}]\n");
+    Scenario::from_toml(&text, "constant-density").unwrap()
+}
+
+fn batch(scenario: &Scenario, num_envs: usize, threads: usize, search: SearchMethod) -> BatchSim {
+    let n = scenario.num_pursuers();
     let config = BatchConfig {
         threads,
+        search,
         ..BatchConfig::analytic(num_envs, n, GuidanceParams::default())
     };
     let mut sim = BatchSim::new(config).unwrap();
-    for e in 0..num_envs {
-        sim.reset_env_from(e, &scenario).unwrap();
-    }
+    reset_all(&mut sim, scenario);
     sim
 }
 
-fn step(c: &mut Criterion) {
+fn reset_all(sim: &mut BatchSim, scenario: &Scenario) {
+    for e in 0..sim.num_envs() {
+        sim.reset_env_from(e, scenario).unwrap();
+    }
+}
+
+fn search_name(search: SearchMethod) -> &'static str {
+    match search {
+        SearchMethod::Auto => "auto",
+        SearchMethod::BruteForce => "brute",
+        SearchMethod::Grid => "grid",
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Criterion mode.
+// ---------------------------------------------------------------------------------------------
+
+fn criterion_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("batched_step");
     for &(envs, n, threads) in &[
         (1, 6, 1),
         (64, 6, 1),
         (1024, 6, 1),
         (1024, 6, 0),
+        (256, 20, 1),
         (256, 20, 0),
         (1, 1000, 1),
     ] {
-        let mut sim = batch(envs, n, threads);
+        let mut sim = batch(&annulus(n), envs, threads, SearchMethod::Auto);
         group.throughput(Throughput::Elements((envs * n) as u64));
         let id = BenchmarkId::from_parameter(format!("E{envs}xn{n}_threads{threads}"));
         group.bench_function(id, |b| b.iter(|| sim.step(None, 1).unwrap()));
@@ -41,5 +97,347 @@ fn step(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, step);
-criterion_main!(benches);
+/// The pursuers of `scenario`'s first episode with their geometry, ready for the query.
+fn query_setup(scenario: &Scenario) -> (Vec<f64>, Vec<f64>, Vec<bool>, Vec<Relative>) {
+    let states = scenario.initial_states(0);
+    let (x, y): (Vec<f64>, Vec<f64>) = states.iter().map(|s| (s.x, s.y)).unzip();
+    let rel = states
+        .iter()
+        .map(|s| Relative::new(s, &scenario.target))
+        .collect();
+    (x, y, vec![true; states.len()], rel)
+}
+
+fn criterion_nearest(c: &mut Criterion) {
+    let mut group = c.benchmark_group("nearest_colliding");
+    let r_s = GuidanceParams::default().sensing_range;
+    for &n in &[6usize, 20, 100, 1000, 4000] {
+        let (x, y, active, rel) = query_setup(&annulus(n));
+        let mut out = vec![None; n];
+        group.throughput(Throughput::Elements(n as u64));
+        for method in [SearchMethod::BruteForce, SearchMethod::Grid] {
+            let mut search = NeighbourSearch::new(method, n);
+            let id = BenchmarkId::new(search_name(method), format!("n{n}"));
+            group.bench_function(id, |b| {
+                b.iter(|| {
+                    let pos = Positions {
+                        x: &x,
+                        y: &y,
+                        active: &active,
+                    };
+                    search.rebuild(pos, r_s);
+                    search.nearest_colliding(pos, &rel, r_s, &mut out);
+                    black_box(&out);
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Direct agent-steps/s mode.
+// ---------------------------------------------------------------------------------------------
+
+struct Options {
+    seconds: f64,
+    repeat: usize,
+    quick: bool,
+    /// Sections to run (`batch`, `kernel`, `query`, `swarm`); empty: all.
+    only: Vec<String>,
+}
+
+impl Options {
+    fn parse(args: &[String]) -> Self {
+        let quick = args.iter().any(|a| a == "--quick");
+        let value = |flag: &str| {
+            args.iter()
+                .position(|a| a == flag)
+                .and_then(|k| args.get(k + 1))
+                .map(|v| v.parse::<f64>().expect("a number after the flag"))
+        };
+        Self {
+            seconds: value("--seconds").unwrap_or(if quick { 0.15 } else { 0.6 }),
+            repeat: value("--repeat").map_or(if quick { 1 } else { 3 }, |r| r as usize),
+            quick,
+            only: args
+                .iter()
+                .position(|a| a == "--only")
+                .and_then(|k| args.get(k + 1))
+                .map_or(vec![], |v| v.split(',').map(str::to_owned).collect()),
+        }
+    }
+
+    fn runs(&self, section: &str) -> bool {
+        self.only.is_empty() || self.only.iter().any(|s| s == section)
+    }
+}
+
+/// Best rate (units per second) over `repeat` runs; each run calls `chunk` (which returns the
+/// units it did) until `seconds` have passed.
+fn best_rate(seconds: f64, repeat: usize, mut chunk: impl FnMut() -> u64) -> f64 {
+    chunk(); // warm-up: caches, pool threads, branch predictors
+    let budget = Duration::from_secs_f64(seconds);
+    let mut best = 0.0f64;
+    for _ in 0..repeat.max(1) {
+        let start = Instant::now();
+        let mut units = 0u64;
+        while start.elapsed() < budget {
+            units += chunk();
+        }
+        best = best.max(units as f64 / start.elapsed().as_secs_f64());
+    }
+    best
+}
+
+/// Agent-steps/s of `BatchSim::step(None, 1)` over E x n.
+fn batch_rate(envs: usize, n: usize, threads: usize, opt: &Options) -> f64 {
+    let scenario = annulus(n);
+    let mut sim = batch(&scenario, envs, threads, SearchMethod::Auto);
+    // About 20k agent-steps per chunk, so the clock is read rarely.
+    let steps_per_chunk = (20_000 / (envs * n)).max(1) as u64;
+    let mut since_reset = 0u64;
+    best_rate(opt.seconds, opt.repeat, || {
+        for _ in 0..steps_per_chunk {
+            sim.step(None, 1).unwrap();
+        }
+        since_reset += steps_per_chunk;
+        if since_reset >= EPISODE_STEPS {
+            reset_all(&mut sim, &scenario);
+            since_reset = 0;
+        }
+        steps_per_chunk * (envs * n) as u64
+    })
+}
+
+/// The bare physics of one environment: geometry, nearest colliding pursuer, law, exact arc.
+/// No metrics, no closest-approach pass, no control modes: the floor under `BatchSim::step`.
+struct Kernel {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    heading: Vec<f64>,
+    active: Vec<bool>,
+    rel: Vec<Relative>,
+    nearest: Vec<Option<u32>>,
+    search: NeighbourSearch,
+    target: TargetState,
+}
+
+impl Kernel {
+    fn new(scenario: &Scenario, seed: u64) -> Self {
+        let n = scenario.num_pursuers();
+        let mut states = vec![PursuerState::default(); n];
+        scenario.fill_initial_states(&mut env_rng(seed, 0), &mut states);
+        Self {
+            x: states.iter().map(|s| s.x).collect(),
+            y: states.iter().map(|s| s.y).collect(),
+            heading: states.iter().map(|s| s.heading).collect(),
+            active: vec![true; n],
+            rel: vec![Relative::default(); n],
+            nearest: vec![None; n],
+            search: NeighbourSearch::new(SearchMethod::Auto, n),
+            target: scenario.target,
+        }
+    }
+
+    fn step(&mut self, law: &dyn encircle_core::guidance::GuidanceLaw, dt: f64) {
+        let p = *law.params();
+        for i in 0..self.x.len() {
+            self.rel[i] = Relative::from_parts(self.x[i], self.y[i], self.heading[i], &self.target);
+        }
+        let pos = Positions {
+            x: &self.x,
+            y: &self.y,
+            active: &self.active,
+        };
+        self.search.rebuild(pos, p.sensing_range);
+        self.search
+            .nearest_colliding(pos, &self.rel, p.sensing_range, &mut self.nearest);
+        for i in 0..self.x.len() {
+            let j = self.nearest[i].map(|j| self.rel[j as usize]);
+            let cmd = law.command(&self.rel[i], j.as_ref());
+            let s = PursuerState {
+                x: self.x[i],
+                y: self.y[i],
+                heading: self.heading[i],
+            };
+            let next = advance(s, p.speed, cmd.accel, dt);
+            (self.x[i], self.y[i], self.heading[i]) = (next.x, next.y, next.heading);
+        }
+    }
+}
+
+/// Agent-steps/s of [`Kernel::step`] for one environment of n pursuers.
+fn kernel_rate(n: usize, opt: &Options) -> f64 {
+    let scenario = annulus(n);
+    let law = law_for(GuidanceParams::default()).unwrap();
+    let mut seed = 0;
+    let mut kernel = Kernel::new(&scenario, seed);
+    let steps_per_chunk = (20_000 / n).max(1) as u64;
+    let mut since_reset = 0u64;
+    best_rate(opt.seconds, opt.repeat, || {
+        for _ in 0..steps_per_chunk {
+            kernel.step(&*law, 0.01);
+        }
+        since_reset += steps_per_chunk;
+        if since_reset >= EPISODE_STEPS {
+            seed += 1;
+            kernel = Kernel::new(&scenario, seed);
+            since_reset = 0;
+        }
+        steps_per_chunk * n as u64
+    })
+}
+
+/// Pursuers queried per second by `rebuild` + `nearest_colliding` on the first state of a
+/// `random-annulus` episode of n pursuers.
+fn query_rate(n: usize, method: SearchMethod, opt: &Options) -> f64 {
+    let (x, y, active, rel) = query_setup(&annulus(n));
+    let r_s = GuidanceParams::default().sensing_range;
+    let mut search = NeighbourSearch::new(method, n);
+    let mut out = vec![None; n];
+    let reps = (20_000 / n).max(1) as u64;
+    best_rate(opt.seconds, opt.repeat, || {
+        for _ in 0..reps {
+            let pos = Positions {
+                x: &x,
+                y: &y,
+                active: &active,
+            };
+            search.rebuild(pos, r_s);
+            search.nearest_colliding(pos, &rel, r_s, &mut out);
+            black_box(&out);
+        }
+        reps * n as u64
+    })
+}
+
+/// Agent-steps/s of one environment of n pursuers over the first `window` steps of episodes
+/// (the swarm keeps its initial density), steps timed and resets not, until `seconds` pass.
+fn swarm_rate(scenario: &Scenario, search: SearchMethod, window: u64, seconds: f64) -> f64 {
+    let n = scenario.num_pursuers();
+    let mut sim = batch(scenario, 1, 1, search);
+    sim.step(None, 1).unwrap(); // warm-up
+    let (mut busy, mut steps) = (Duration::ZERO, 0u64);
+    'outer: loop {
+        reset_all(&mut sim, scenario);
+        for _ in 0..window {
+            let start = Instant::now();
+            sim.step(None, 1).unwrap();
+            busy += start.elapsed();
+            steps += 1;
+            if busy.as_secs_f64() >= seconds && steps >= 3 {
+                break 'outer;
+            }
+        }
+    }
+    (steps * n as u64) as f64 / busy.as_secs_f64()
+}
+
+fn agent_steps(opt: &Options) {
+    println!(
+        "{{\"kind\": \"config\", \"seconds\": {}, \"repeat\": {}, \"threads_all\": {}}}",
+        opt.seconds,
+        opt.repeat,
+        rayon::current_num_threads()
+    );
+    for &(envs, n) in &[(1usize, 6usize), (64, 6), (1024, 6), (256, 20)] {
+        if !opt.runs("batch") {
+            break;
+        }
+        for threads in [1usize, 0] {
+            let rate = batch_rate(envs, n, threads, opt);
+            println!(
+                "{{\"kind\": \"batch\", \"envs\": {envs}, \"n\": {n}, \"threads\": {threads}, \
+                 \"agent_steps_per_s\": {rate:.1}}}"
+            );
+        }
+    }
+    for n in [6usize, 20] {
+        if !opt.runs("kernel") {
+            break;
+        }
+        let kernel = kernel_rate(n, opt);
+        let full = batch_rate(1, n, 1, opt);
+        println!(
+            "{{\"kind\": \"kernel\", \"n\": {n}, \"kernel_agent_steps_per_s\": {kernel:.1}, \
+             \"step_agent_steps_per_s\": {full:.1}}}"
+        );
+    }
+    for &n in &[6usize, 20, 100, 1000, 4000] {
+        if !opt.runs("query") {
+            break;
+        }
+        for method in [SearchMethod::BruteForce, SearchMethod::Grid] {
+            let rate = query_rate(n, method, opt);
+            println!(
+                "{{\"kind\": \"query\", \"n\": {n}, \"search\": \"{}\", \
+                 \"queries_per_s\": {rate:.1}}}",
+                search_name(method)
+            );
+        }
+    }
+    let (window, seconds) = if opt.quick { (20, 0.1) } else { (100, 0.5) };
+    let sizes: &[usize] = &[10, 30, 100, 300, 1000, 2000, 4000];
+    for &n in sizes {
+        if !opt.runs("swarm") {
+            break;
+        }
+        for search in [
+            SearchMethod::Auto,
+            SearchMethod::Grid,
+            SearchMethod::BruteForce,
+        ] {
+            let rate = swarm_rate(&annulus(n), search, window, seconds);
+            println!(
+                "{{\"kind\": \"swarm\", \"layout\": \"annulus\", \"n\": {n}, \"search\": \"{}\", \
+                 \"agent_steps_per_s\": {rate:.1}}}",
+                search_name(search)
+            );
+        }
+        let rate = swarm_rate(&constant_density(n), SearchMethod::Auto, window, seconds);
+        println!(
+            "{{\"kind\": \"swarm\", \"layout\": \"constant-density\", \"n\": {n}, \
+             \"search\": \"auto\", \"agent_steps_per_s\": {rate:.1}}}"
+        );
+    }
+}
+
+/// `--spin E N SECONDS`: steps one batch (one thread) for a while and prints nothing but the
+/// rate, for profilers (`perf record`, `valgrind --tool=callgrind`).
+fn spin(args: &[String]) {
+    let k = args.iter().position(|a| a == "--spin").unwrap();
+    let num = |o: usize| args[k + o].parse::<f64>().expect("--spin E N SECONDS");
+    let (envs, n, seconds) = (num(1) as usize, num(2) as usize, num(3));
+    let scenario = annulus(n);
+    let mut sim = batch(&scenario, envs, 1, SearchMethod::Auto);
+    let start = Instant::now();
+    let mut steps = 0u64;
+    while start.elapsed().as_secs_f64() < seconds {
+        for _ in 0..1000 {
+            sim.step(None, 1).unwrap();
+        }
+        steps += 1000;
+        if steps % EPISODE_STEPS == 0 {
+            reset_all(&mut sim, &scenario);
+        }
+    }
+    let rate = (steps * (envs * n) as u64) as f64 / start.elapsed().as_secs_f64();
+    println!("{{\"kind\": \"spin\", \"agent_steps_per_s\": {rate:.1}}}");
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.iter().any(|a| a == "--spin") {
+        spin(&args);
+        return;
+    }
+    if args.iter().any(|a| a == "--agent-steps") {
+        agent_steps(&Options::parse(&args));
+        return;
+    }
+    let mut c = Criterion::default().configure_from_args();
+    criterion_step(&mut c);
+    criterion_nearest(&mut c);
+    c.final_summary();
+}

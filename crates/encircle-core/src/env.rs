@@ -99,6 +99,10 @@ pub struct RewardWeights {
     pub collision: f64,
     /// Weight of the mean squared normalised acceleration. Default 0.1.
     pub effort: f64,
+    /// Weight of the near-miss penalty. Default 0 (off).
+    pub proximity: f64,
+    /// Distance [m] below which the near-miss penalty grows. Default 20.
+    pub proximity_radius: f64,
 }
 
 impl Default for RewardWeights {
@@ -107,6 +111,8 @@ impl Default for RewardWeights {
             range: 1.0,
             collision: 50.0,
             effort: 0.1,
+            proximity: 0.0,
+            proximity_radius: 20.0,
         }
     }
 }

@@ -135,6 +135,7 @@ impl PyEnvBatch {
         num_envs, *, n_pursuers=None, scenario=None, control=None, params=None, residual_scale=10.0,
         decision_dt=0.25, dt=0.01, max_time=120.0, collision_radius=5.0, enclose_tolerance=2.0,
         neighbours=4, range_weight=1.0, collision_penalty=50.0, effort_weight=0.1,
+        proximity_weight=0.0, proximity_radius=20.0,
         on_collision="terminate", autoreset_mode="same-step", threads=0
     ))]
     #[allow(clippy::too_many_arguments)]
@@ -155,6 +156,8 @@ impl PyEnvBatch {
         range_weight: f64,
         collision_penalty: f64,
         effort_weight: f64,
+        proximity_weight: f64,
+        proximity_radius: f64,
         on_collision: &str,
         autoreset_mode: &str,
         threads: usize,
@@ -219,6 +222,8 @@ impl PyEnvBatch {
                 range: range_weight,
                 collision: collision_penalty,
                 effort: effort_weight,
+                proximity: proximity_weight,
+                proximity_radius,
             },
             on_collision: CollisionPolicy::parse(on_collision).map_err(PyEncircleError)?,
             autoreset: AutoReset::parse(autoreset_mode).map_err(PyEncircleError)?,

@@ -1,0 +1,126 @@
+"""Compare the sliding-mode law, the no-avoidance law and learned policies on held-out seeds.
+
+    python examples/compare.py --policy docs/results/residual.zip --policy runs/direct/policy.zip \\
+        --episodes 500 --seed 10000 --out docs/results
+
+Every controller runs the same seeded ``random-annulus`` episodes (120 s, collision radius 5 m).
+Writes ``comparison.md`` (the table), ``comparison.json`` (the reports) and three plots: the
+collision rate with Wilson 95% intervals, a histogram of the minimum separation and the CDF of
+the time to enclose.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from tqdm import tqdm
+
+from encircle import evaluation
+
+
+def plot_comparison(
+    reports: list[dict], records: dict[str, list[evaluation.EpisodeRecord]], out: Path
+) -> list[Path]:
+    """The three comparison figures, written to `out`."""
+    names = [r["controller"] for r in reports]
+    paths = []
+
+    fig = Figure(figsize=(6.4, 3.6), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    rates = np.array([r["collision_rate"] for r in reports])
+    ci = np.array([r["collision_rate_ci95"] for r in reports])
+    ax.bar(names, rates, color="tab:red", alpha=0.7)
+    ax.errorbar(names, rates, yerr=[rates - ci[:, 0], ci[:, 1] - rates], fmt="none", c="k")
+    ax.set_ylabel("collision rate (episodes)")
+    ax.set_ylim(0, 1)
+    ax.set_title(f"Collision rate, Wilson 95% interval, {reports[0]['episodes']} episodes")
+    fig.tight_layout()
+    paths.append(out / "collision_rate.png")
+    fig.savefig(paths[-1])
+
+    fig = Figure(figsize=(6.4, 3.6), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    bins = np.logspace(-3, 2.5, 40)
+    for name in names:
+        dist = np.array([r.min_distance for r in records[name]])
+        ax.hist(np.clip(dist, bins[0], bins[-1]), bins=bins, histtype="step", label=name)
+    ax.axvline(reports[0]["collision_radius"], c="k", ls="--", label="collision radius")
+    ax.set_xscale("log")
+    ax.set_xlabel("minimum separation over the episode [m]")
+    ax.set_ylabel("episodes")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / "min_separation.png")
+    fig.savefig(paths[-1])
+
+    fig = Figure(figsize=(6.4, 3.6), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    for name in names:
+        times = [r.time_to_enclose for r in records[name]]
+        done = np.sort([t for t in times if t is not None])
+        frac = np.arange(1, done.size + 1) / len(times)
+        ax.step(np.concatenate([[0.0], done]), np.concatenate([[0.0], frac]), label=name)
+    ax.set_xlabel("time to enclose [s]")
+    ax.set_ylabel("fraction of episodes enclosed")
+    ax.set_xlim(0, reports[0]["max_time"])
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / "time_to_enclose.png")
+    fig.savefig(paths[-1])
+    return paths
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", action="append", default=[], help="a policy.zip (repeat)")
+    parser.add_argument("--episodes", type=int, default=500)
+    parser.add_argument("--seed", type=int, default=10000, help="first held-out seed")
+    parser.add_argument("--max-time", type=float, default=120.0, help="[s]")
+    parser.add_argument("--collision-radius", type=float, default=5.0, help="[m]")
+    parser.add_argument("--out", type=Path, default=Path("docs/results"))
+    args = parser.parse_args()
+
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    controllers = [evaluation.load_controller(c) for c in ("sliding-mode", "no-avoidance")]
+    controllers += [evaluation.load_controller(p) for p in args.policy]
+    reports, records = [], {}
+    with tqdm(total=len(seeds) * len(controllers), unit="episode") as bar:
+        for controller in controllers:
+            bar.set_description(controller.name)
+            recs = evaluation.run_episodes(
+                controller,
+                seeds,
+                max_time=args.max_time,
+                collision_radius=args.collision_radius,
+                progress=bar.update,
+            )
+            records[controller.name] = recs
+            reports.append(
+                evaluation.report(
+                    recs,
+                    scenario="random-annulus",
+                    first_seed=args.seed,
+                    max_time=args.max_time,
+                    collision_radius=args.collision_radius,
+                )
+            )
+    args.out.mkdir(parents=True, exist_ok=True)
+    table = evaluation.report_markdown(reports)
+    (args.out / "comparison.md").write_text(table)
+    (args.out / "comparison.json").write_text(json.dumps(reports, indent=2) + "\n")
+    print(table)
+    for path in plot_comparison(reports, records, args.out):
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

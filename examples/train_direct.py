@@ -1,0 +1,12 @@
+"""Train a direct PPO policy (parameter sharing over all pursuers) through the native VecEnv.
+
+    python examples/train_direct.py --timesteps 1000000 --out runs/direct
+
+TensorBoard logs go to `<out>/tensorboard`, checkpoints to `<out>/checkpoints`, the policy to
+`<out>/policy.zip` with its configuration in `<out>/policy.json`.
+"""
+
+from encircle.training import main
+
+if __name__ == "__main__":
+    main("direct")

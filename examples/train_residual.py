@@ -1,0 +1,12 @@
+"""Train a residual PPO policy (parameter sharing over all pursuers) through the native VecEnv.
+
+    python examples/train_residual.py --timesteps 1000000 --out runs/residual
+
+TensorBoard logs go to `<out>/tensorboard`, checkpoints to `<out>/checkpoints`, the policy to
+`<out>/policy.zip` with its configuration in `<out>/policy.json`.
+"""
+
+from encircle.training import main
+
+if __name__ == "__main__":
+    main("residual")

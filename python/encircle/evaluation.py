@@ -1,0 +1,282 @@
+"""Monte Carlo evaluation of controllers on the same seeded episodes.
+
+:func:`run_episodes` is a pure function from (controller, configuration, seeds) to one record
+per episode, so a seed range can be split across processes or machines and the records
+concatenated. Episode ``k`` of a run with seeds ``s_0, s_1, ...`` starts from the random stream
+``(s_k, 0)``: every controller sees exactly the same initial conditions for the same seed.
+Episodes are simulated ``batch`` at a time in one :class:`encircle._native.EnvBatch` (all cores);
+learned policies act on the whole batch in one ``predict`` call.
+
+Conventions (see ``../shared/research/anchors-domain.md``): an episode **collides** when any pair
+comes closer than ``collision_radius`` at any time (closest approach inside each physics step
+included); it **succeeds** when it does not collide and every pursuer is enclosed (|e_i| below
+``enclose_tolerance`` and staying there) by the end. Collisions are only recorded, never acted
+on (``on_collision="penalize"``), so every episode lasts ``max_time``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from encircle import _native
+
+__all__ = [
+    "Controller",
+    "EpisodeRecord",
+    "load_controller",
+    "report",
+    "report_markdown",
+    "run_episodes",
+    "wilson_interval",
+]
+
+ANALYTIC = ("sliding-mode", "no-avoidance")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """What drives the pursuers: the law (``sliding-mode`` or ``no-avoidance``) or a policy.
+
+    ``policy`` is a stable-baselines3 model with ``predict``; ``env_config`` holds the keywords
+    it was trained with (control mode, decision_dt, residual_scale, ...).
+    """
+
+    name: str
+    policy: Any = None
+    env_config: dict[str, Any] | None = None
+
+
+def load_controller(spec: str) -> Controller:
+    """``"sliding-mode"``, ``"no-avoidance"``, or the path of a policy saved by
+    :func:`encircle.training.train` (a ``.zip`` with its ``.json`` beside it)."""
+    if spec in ANALYTIC:
+        return Controller(spec)
+    path = Path(spec)
+    meta_path = path.with_suffix(".json")
+    if not path.exists() or not meta_path.exists():
+        from encircle.exceptions import UnknownOptionError
+
+        raise UnknownOptionError(
+            f"unknown controller `{spec}`; expected one of: {', '.join(ANALYTIC)}, or a policy "
+            "saved by encircle.training (a .zip with its .json beside it)"
+        )
+    from stable_baselines3 import PPO
+
+    meta = json.loads(meta_path.read_text())
+    return Controller(path.stem, PPO.load(path, device="cpu"), meta["env_config"])
+
+
+@dataclass(frozen=True)
+class EpisodeRecord:
+    """The outcome of one episode (SI units)."""
+
+    controller: str
+    seed: int
+    collision: bool
+    success: bool
+    min_distance: float
+    time_to_enclose: float | None
+    colliding_pursuers: int
+    mean_effort_l1: float
+    mean_effort_excess: float
+    saturation_fraction: float
+    rotation_reversals: int
+    sliding_sign_changes_per_second: float
+
+
+def run_episodes(
+    controller: Controller,
+    seeds: Sequence[int],
+    *,
+    scenario: str | Any = "random-annulus",
+    n_pursuers: int | None = None,
+    max_time: float = 120.0,
+    collision_radius: float = 5.0,
+    enclose_tolerance: float = 2.0,
+    params: Any = None,
+    batch: int = 64,
+    progress: Any = None,
+) -> list[EpisodeRecord]:
+    """Runs one episode per seed and returns their records, in seed order.
+
+    ``progress`` is an optional callable taking the number of episodes just finished.
+    """
+    records: list[EpisodeRecord] = []
+    for start in range(0, len(seeds), batch):
+        chunk = list(seeds[start : start + batch])
+        records += _run_batch(
+            controller,
+            chunk,
+            scenario=scenario,
+            n_pursuers=n_pursuers,
+            max_time=max_time,
+            collision_radius=collision_radius,
+            enclose_tolerance=enclose_tolerance,
+            params=params,
+        )
+        if progress is not None:
+            progress(len(chunk))
+    return records
+
+
+def _run_batch(controller: Controller, seeds: list[int], **kw: Any) -> list[EpisodeRecord]:
+    config: dict[str, Any] = {
+        "scenario": kw["scenario"],
+        "n_pursuers": kw["n_pursuers"],
+        "max_time": kw["max_time"],
+        "collision_radius": kw["collision_radius"],
+        "enclose_tolerance": kw["enclose_tolerance"],
+        "on_collision": "penalize",
+        "autoreset_mode": "disabled",
+    }
+    params = kw["params"]
+    if controller.policy is None:
+        base = params if params is not None else _native.GuidanceParams()
+        config["params"] = base.replace(avoidance=controller.name == "sliding-mode")
+        # The law acts at every physics step whatever the decision interval; long decisions
+        # only save Python round trips.
+        config["decision_dt"] = _longest_decision(kw["max_time"])
+    else:
+        trained = dict(controller.env_config or {})
+        for key in ("control", "decision_dt", "residual_scale", "neighbours", "dt"):
+            if key in trained:
+                config[key] = trained[key]
+        if params is not None:
+            config["params"] = params
+    env = _native.EnvBatch(len(seeds), **config)
+    env.reset(seed=list(seeds))
+    n, d = env.n_pursuers, env.obs_dim
+    for _ in range(env.max_steps):
+        if controller.policy is None:
+            env.step(None)
+        else:
+            actions, _ = controller.policy.predict(env.obs.reshape(-1, d), deterministic=True)
+            env.step(np.clip(actions, -1.0, 1.0).reshape(len(seeds), n))
+    return [_record(controller.name, s, env.summary(e)) for e, s in enumerate(seeds)]
+
+
+def _longest_decision(max_time: float) -> float:
+    """The longest interval of whole 0.01 s steps up to 1 s that divides `max_time`."""
+    for steps in range(100, 0, -1):
+        interval = steps * 0.01
+        if abs(round(max_time / interval) * interval - max_time) < 1e-9:
+            return interval
+    return 0.01
+
+
+def _record(name: str, seed: int, m: dict[str, Any]) -> EpisodeRecord:
+    enclosed = m["time_to_enclose"] is not None
+    return EpisodeRecord(
+        controller=name,
+        seed=seed,
+        collision=bool(m["collision"]),
+        success=bool(enclosed and not m["collision"]),
+        min_distance=float(m["min_distance"]) if m["min_distance"] is not None else math.inf,
+        time_to_enclose=m["time_to_enclose"],
+        colliding_pursuers=int(m["colliding_pursuers"]),
+        mean_effort_l1=float(m["mean_effort_l1"]),
+        mean_effort_excess=float(m["mean_effort_excess"]),
+        saturation_fraction=float(m["saturation_fraction"]),
+        rotation_reversals=int(m["rotation_reversals"]),
+        sliding_sign_changes_per_second=float(m["sliding_sign_changes_per_second"]),
+    )
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval for a binomial proportion (95% by default)."""
+    if trials == 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def report(records: Iterable[EpisodeRecord], **settings: Any) -> dict[str, Any]:
+    """Aggregates records of one controller into the evaluation report (JSON-ready)."""
+    recs = list(records)
+    n = len(recs)
+    collisions = sum(r.collision for r in recs)
+    successes = sum(r.success for r in recs)
+    dist = np.array([r.min_distance for r in recs])
+    times = np.array([r.time_to_enclose for r in recs if r.time_to_enclose is not None])
+
+    def mean(values: Iterable[float]) -> float:
+        arr = np.fromiter(values, dtype=float)
+        return float(arr.mean()) if arr.size else math.nan
+
+    def finite(x: float) -> float | None:
+        return x if math.isfinite(x) else None
+
+    return {
+        "controller": recs[0].controller if recs else None,
+        "episodes": n,
+        **settings,
+        "collision_rate": collisions / n if n else math.nan,
+        "collision_rate_ci95": list(wilson_interval(collisions, n)),
+        "collisions": collisions,
+        "success_rate": successes / n if n else math.nan,
+        "success_rate_ci95": list(wilson_interval(successes, n)),
+        "min_separation": {
+            "min": finite(float(dist.min())) if n else None,
+            "p5": finite(float(np.percentile(dist, 5))) if n else None,
+            "median": finite(float(np.median(dist))) if n else None,
+        },
+        "time_to_enclose": {
+            "enclosed_fraction": times.size / n if n else math.nan,
+            "median": float(np.median(times)) if times.size else None,
+            "mean": float(times.mean()) if times.size else None,
+        },
+        "effort_l1": mean(r.mean_effort_l1 for r in recs),
+        "effort_excess": mean(r.mean_effort_excess for r in recs),
+        "saturation_fraction": mean(r.saturation_fraction for r in recs),
+        "rotation_reversals": mean(r.rotation_reversals for r in recs),
+        "sliding_sign_changes_per_second": mean(r.sliding_sign_changes_per_second for r in recs),
+    }
+
+
+def report_markdown(reports: Sequence[dict[str, Any]]) -> str:
+    """A markdown table comparing several reports."""
+    head = (
+        "| controller | episodes | collision rate [95% CI] | success rate"
+        " | min sep. p5 / median [m] | time to enclose median [s] (enclosed)"
+        " | effort excess [m/s] | saturated"
+        " | reversals | S sign changes [1/s] |"
+    )
+    rule = "|" + "---|" * 10
+    rows = [head, rule]
+    for r in reports:
+        lo, hi = r["collision_rate_ci95"]
+        sep, tte = r["min_separation"], r["time_to_enclose"]
+        median_tte = "-" if tte["median"] is None else f"{tte['median']:.1f}"
+        rows.append(
+            f"| {r['controller']} | {r['episodes']} | {r['collision_rate']:.3f} "
+            f"[{lo:.3f}, {hi:.3f}] | {r['success_rate']:.3f} | {_m(sep['p5'])} / "
+            f"{_m(sep['median'])} | {median_tte} ({tte['enclosed_fraction']:.2f}) | "
+            f"{r['effort_excess']:.0f} | {r['saturation_fraction']:.3f} | "
+            f"{r['rotation_reversals']:.2f} | {r['sliding_sign_changes_per_second']:.1f} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
+def _m(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f}"
+
+
+def records_to_json(records: Iterable[EpisodeRecord]) -> list[dict[str, Any]]:
+    """Records as plain dicts (infinite distances as None, as JSON has no infinity)."""
+    out = []
+    for r in records:
+        row = asdict(r)
+        if not math.isfinite(row["min_distance"]):
+            row["min_distance"] = None
+        out.append(row)
+    return out

@@ -1,0 +1,167 @@
+"""PPO training with parameter sharing over all pursuers, through the native SB3 VecEnv.
+
+:func:`train` builds ``EncircleVecEnv(num_envs, ...)`` (every pursuer of every environment one
+SB3 slot sharing one policy), trains stable-baselines3's PPO with TensorBoard logs, a progress
+bar and periodic checkpoints, and saves ``<out>/policy.zip`` with ``<out>/policy.json`` beside
+it (the environment configuration, the PPO settings and the wall-clock time), which
+:func:`encircle.evaluation.load_controller` reads back.
+
+For ``control="residual"`` the policy starts at exactly zero: the last layer of the action mean
+is zeroed, so the untrained deterministic policy leaves the law unchanged, and a small initial
+exploration noise (``log_std_init``) keeps early rollouts near the law. Actions are clipped to
+[-1, 1] by SB3, so the residual is bounded by ``residual_scale`` [m/s^2].
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["build", "main", "train"]
+
+
+def build(
+    *,
+    control: str = "residual",
+    seed: int = 0,
+    out: str | Path | None = None,
+    num_envs: int = 16,
+    n_steps: int = 128,
+    batch_size: int = 2048,
+    n_epochs: int = 5,
+    learning_rate: float = 3e-4,
+    gamma: float = 0.99,
+    log_std_init: float | None = None,
+    **env_config: Any,
+) -> tuple[Any, dict[str, Any]]:
+    """The untrained PPO model over a fresh ``EncircleVecEnv``, and its settings.
+
+    ``out`` receives the TensorBoard logs when given. See :func:`train` for the arguments.
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from encircle.sb3 import EncircleVecEnv
+
+    env_config = {"control": control, **env_config}
+    env = VecMonitor(EncircleVecEnv(num_envs, **env_config))
+    env.seed(seed)
+    if log_std_init is None:
+        log_std_init = -1.5 if control == "residual" else -0.5
+    settings = {
+        "num_envs": num_envs,
+        "slots": env.num_envs,
+        "n_steps": n_steps,
+        "batch_size": batch_size,
+        "n_epochs": n_epochs,
+        "learning_rate": learning_rate,
+        "gamma": gamma,
+        "log_std_init": log_std_init,
+        "seed": seed,
+    }
+    model = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=n_steps,
+        batch_size=batch_size,
+        n_epochs=n_epochs,
+        learning_rate=learning_rate,
+        gamma=gamma,
+        policy_kwargs={"log_std_init": log_std_init, "net_arch": [64, 64]},
+        tensorboard_log=str(Path(out) / "tensorboard") if out is not None else None,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+    if control == "residual":
+        with torch.no_grad():
+            model.policy.action_net.weight.zero_()
+            model.policy.action_net.bias.zero_()
+    return model, {"env_config": env_config, "ppo": settings}
+
+
+def train(
+    *,
+    timesteps: int = 1_000_000,
+    out: str | Path = "runs/residual",
+    checkpoints: int = 5,
+    progress_bar: bool = True,
+    tensorboard: bool = True,
+    **config: Any,
+) -> Path:
+    """Trains a PPO policy and returns the path of the saved ``policy.zip``.
+
+    ``config`` takes the keywords of :func:`build`: ``control`` ("residual" or "direct"),
+    ``seed``, ``num_envs``, the PPO settings, and the keywords of ``encircle_v0.parallel_env``
+    (scenario, n_pursuers, decision_dt, residual_scale, collision_penalty, ...).
+    ``timesteps`` counts pursuer-decisions (SB3 slots): one step of E environments of n
+    pursuers is E n timesteps.
+    """
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    model, meta = build(out=out if tensorboard else None, **config)
+    slots = model.get_env().num_envs
+    save_every = max(1, timesteps // max(1, checkpoints) // slots)
+    callback = CheckpointCallback(save_every, str(out / "checkpoints"), name_prefix="policy")
+    start = time.perf_counter()
+    model.learn(timesteps, callback=callback, progress_bar=progress_bar, tb_log_name="ppo")
+    wall = time.perf_counter() - start
+    path = out / "policy.zip"
+    model.save(path)
+    meta["env_config"] = {k: _jsonable(v) for k, v in meta["env_config"].items()}
+    meta["timesteps"] = int(model.num_timesteps)
+    meta["wall_clock_seconds"] = round(wall, 1)
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    model.get_env().close()
+    return path
+
+
+def _jsonable(value: Any) -> Any:
+    """Scenario and parameter objects are stored by their plain form."""
+    if hasattr(value, "to_dict"):
+        return value.to_dict()
+    if hasattr(value, "name") and hasattr(value, "to_toml"):
+        return value.name
+    return value
+
+
+def main(control: str, argv: list[str] | None = None) -> Path:
+    """The command line of ``examples/train_residual.py`` and ``examples/train_direct.py``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=f"Train a {control} PPO policy for encircle.")
+    parser.add_argument("--timesteps", type=int, default=1_000_000, help="the budget")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path(f"runs/{control}"))
+    parser.add_argument("--num-envs", type=int, default=16, help="environments of n pursuers")
+    parser.add_argument("--n-pursuers", type=int, default=6)
+    parser.add_argument("--scenario", default="random-annulus")
+    parser.add_argument("--decision-dt", type=float, default=0.25, help="[s]")
+    parser.add_argument("--max-time", type=float, default=120.0, help="episode length [s]")
+    parser.add_argument("--residual-scale", type=float, default=10.0, help="[m/s^2]")
+    parser.add_argument("--collision-penalty", type=float, default=50.0)
+    parser.add_argument("--proximity-weight", type=float, default=0.0, help="near-miss penalty")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    args = parser.parse_args(argv)
+    path = train(
+        control=control,
+        timesteps=args.timesteps,
+        seed=args.seed,
+        out=args.out,
+        num_envs=args.num_envs,
+        progress_bar=not args.no_progress,
+        n_pursuers=args.n_pursuers,
+        scenario=args.scenario,
+        decision_dt=args.decision_dt,
+        max_time=args.max_time,
+        residual_scale=args.residual_scale,
+        collision_penalty=args.collision_penalty,
+        proximity_weight=args.proximity_weight,
+    )
+    print(f"saved {path}")
+    return path

@@ -1,0 +1,97 @@
+"""Monte Carlo evaluation and training, end to end on tiny budgets."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from encircle import cli, evaluation
+from encircle.exceptions import UnknownOptionError
+
+
+def test_wilson_interval_against_hand_values():
+    lo, hi = evaluation.wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
+    lo, hi = evaluation.wilson_interval(5, 10)
+    assert (lo, hi) == (pytest.approx(0.2366, abs=1e-4), pytest.approx(0.7634, abs=1e-4))
+
+
+def test_same_seeds_same_episodes_whatever_the_batch():
+    law = evaluation.Controller("sliding-mode")
+    a = evaluation.run_episodes(law, [3, 4, 5, 6], max_time=20.0, batch=4)
+    b = evaluation.run_episodes(law, [3, 4, 5, 6], max_time=20.0, batch=3)
+    c = evaluation.run_episodes(law, [5], max_time=20.0)
+    assert a == b and a[2] == c[0]
+    assert [r.seed for r in a] == [3, 4, 5, 6]
+
+
+def test_report_fields():
+    records = evaluation.run_episodes(
+        evaluation.Controller("no-avoidance"), range(4), max_time=30.0
+    )
+    report = evaluation.report(records, max_time=30.0, collision_radius=5.0)
+    assert report["episodes"] == 4 and report["collision_radius"] == 5.0
+    assert report["collision_rate"] == sum(r.collision for r in records) / 4
+    lo, hi = report["collision_rate_ci95"]
+    assert 0.0 <= lo <= report["collision_rate"] <= hi <= 1.0
+    assert report["rotation_reversals"] == 0.0  # the law without repulsion never reverses here
+    table = evaluation.report_markdown([report])
+    assert "no-avoidance" in table and table.count("\n") == 3
+
+
+def test_unknown_controller():
+    with pytest.raises(UnknownOptionError, match="unknown controller `pid`"):
+        evaluation.load_controller("pid")
+
+
+def test_tiny_training_and_policy_evaluation(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    from encircle import training
+
+    path = training.train(
+        control="residual",
+        timesteps=2000,
+        out=tmp_path / "run",
+        num_envs=2,
+        n_steps=64,
+        batch_size=128,
+        n_epochs=1,
+        progress_bar=False,
+        tensorboard=False,
+        max_time=10.0,
+    )
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["env_config"]["control"] == "residual" and meta["timesteps"] >= 2000
+    controller = evaluation.load_controller(str(path))
+    assert controller.policy is not None
+    # An untrained residual policy starts at exactly zero: the law unchanged.
+    fresh, _ = training.build(control="residual", num_envs=1, n_steps=8, batch_size=8)
+    obs = fresh.get_env().reset()
+    action, _ = fresh.predict(obs, deterministic=True)
+    assert not action.any()
+
+    out = tmp_path / "eval"
+    code = cli.main(
+        [
+            "eval",
+            "--controller",
+            str(path),
+            "--episodes",
+            "4",
+            "--max-time",
+            "10",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["episodes"] == 4 and report["controller"] == controller.name
+    assert math.isfinite(report["collision_rate"])
+    episodes = json.loads((out / "episodes.json").read_text())
+    assert [e["seed"] for e in episodes] == [0, 1, 2, 3]
+    assert "collision rate" in capsys.readouterr().out
+    assert np.isfinite(report["effort_l1"])
