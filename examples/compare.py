@@ -16,11 +16,24 @@ import json
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
 from encircle import evaluation
+
+
+def _axes() -> tuple[Figure, Axes]:
+    fig = Figure(figsize=(6.4, 3.6), dpi=120)
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
+
+
+def _save(fig: Figure, path: Path, paths: list[Path]) -> None:
+    fig.tight_layout()
+    fig.savefig(path)
+    paths.append(path)
 
 
 def plot_comparison(
@@ -30,9 +43,7 @@ def plot_comparison(
     names = [r["controller"] for r in reports]
     paths = []
 
-    fig = Figure(figsize=(6.4, 3.6), dpi=120)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
+    fig, ax = _axes()
     rates = np.array([r["collision_rate"] for r in reports])
     ci = np.array([r["collision_rate_ci95"] for r in reports])
     ax.bar(names, rates, color="tab:red", alpha=0.7)
@@ -40,13 +51,9 @@ def plot_comparison(
     ax.set_ylabel("collision rate (episodes)")
     ax.set_ylim(0, 1)
     ax.set_title(f"Collision rate, Wilson 95% interval, {reports[0]['episodes']} episodes")
-    fig.tight_layout()
-    paths.append(out / "collision_rate.png")
-    fig.savefig(paths[-1])
+    _save(fig, out / "collision_rate.png", paths)
 
-    fig = Figure(figsize=(6.4, 3.6), dpi=120)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
+    fig, ax = _axes()
     bins = np.logspace(-3, 2.5, 40)
     for name in names:
         dist = np.array([r.min_distance for r in records[name]])
@@ -56,13 +63,9 @@ def plot_comparison(
     ax.set_xlabel("minimum separation over the episode [m]")
     ax.set_ylabel("episodes")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "min_separation.png")
-    fig.savefig(paths[-1])
+    _save(fig, out / "min_separation.png", paths)
 
-    fig = Figure(figsize=(6.4, 3.6), dpi=120)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
+    fig, ax = _axes()
     for name in names:
         times = [r.time_to_enclose for r in records[name]]
         done = np.sort([t for t in times if t is not None])
@@ -73,9 +76,7 @@ def plot_comparison(
     ax.set_xlim(0, reports[0]["max_time"])
     ax.set_ylim(0, 1)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "time_to_enclose.png")
-    fig.savefig(paths[-1])
+    _save(fig, out / "time_to_enclose.png", paths)
     return paths
 
 

@@ -20,6 +20,7 @@ m, s, m/s^2; angles in rad.
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import sys
 import time
@@ -55,6 +56,11 @@ ZOOM_SPAN = 2.0  # [s], width of the chattering close-up
 CLOSE_SPAN = 0.1  # [s], width of the step-by-step close-up inside it
 AVOID_LOOKBACK = 3.0  # [s] before a collision in which the pair's repulsion counts as involved
 KNIFE_EDGE = 1e-6  # [m], a radial gap this small at a switch-on of delta_i is round-off
+EPISODE_AFTER = 5.0  # [s] after an avoidance episode in which its push-out is measured
+RADIAL_BEARING = 0.05  # [rad], |sigma| below this = heading (almost) straight at the target
+APPROACH_SPAN = 8.0  # [s], the approach phase of paper-six
+SETTLE_FROM = 15.0  # [s], by when K = 210 has brought every pursuer near the circle
+SWARM_EPISODES = 6  # first avoidance episodes of swarm-20 listed
 ANATOMY_SPAN = 4.0  # [s] before the collision shown in the collision anatomy figure
 GIF_SECONDS = 10.0  # [s] of animation per scenario, whatever the simulated duration
 Z95 = 1.959963984540054  # standard normal quantile for a two-sided 95 % interval
@@ -402,6 +408,116 @@ def phi_table(rows: list[tuple[float, dict[str, Any]]]) -> str:
     return markdown(headers, body)
 
 
+def episodes(traj: encircle.Trajectory, limit: int | None = None) -> list[dict[str, Any]]:
+    """The avoidance episodes of a run in time order: stretches of one unchanged C_i.
+
+    Each has the avoider ``i``, its nearest colliding pursuer ``j``, the start and end [s], the
+    radial gap e_i - e_j and S_i at the start, and the largest e_i from the start to
+    ``EPISODE_AFTER`` seconds after the end [m] (how far the pursuer was pushed out).
+    """
+    nearest, error, sliding, times = traj.nearest, traj.range_error, traj.sliding, traj.times
+    after = round(EPISODE_AFTER / traj.dt)
+    found = []
+    for i in range(traj.n):
+        column = nearest[:, i]
+        changes = np.nonzero(np.diff(column))[0] + 1
+        bounds = [0, *changes.tolist(), len(column)]
+        for start, end in itertools.pairwise(bounds):
+            j = int(column[start])
+            if j < 0:
+                continue
+            found.append(
+                {
+                    "i": i,
+                    "j": j,
+                    "start": float(times[start]),
+                    "end": float(times[end]),
+                    "gap": float(error[start, i] - error[start, j]),
+                    "sliding": float(sliding[start, i]),
+                    "pushed": float(error[start : end + after, i].max()),
+                }
+            )
+    found.sort(key=lambda e: e["start"])
+    return found[:limit]
+
+
+def episode_table(runs: dict[str, list[dict[str, Any]]]) -> str:
+    """Avoidance episodes of several runs, one row each."""
+    headers = [
+        "run",
+        "P_i <- C_i",
+        "from [s]",
+        "to [s]",
+        "gap e_i - e_j at switch-on [m]",
+        "S_i at switch-on [m/s]",
+        f"max e_i until {EPISODE_AFTER:g} s after [m]",
+    ]
+    rows = [
+        [
+            name,
+            f"P{e['i'] + 1} <- P{e['j'] + 1}",
+            f"{e['start']:.2f}",
+            f"{e['end']:.2f}",
+            f"{e['gap']:.1f}",
+            f"{e['sliding']:.1f}",
+            f"{e['pushed']:.1f}",
+        ]
+        for name, found in runs.items()
+        for e in found
+    ]
+    return markdown(headers, rows)
+
+
+def bearing_table(rows: list[tuple[str, encircle.Trajectory]]) -> str:
+    """How much of a run the pursuers spend pointing at the target, or turning the wrong way."""
+    headers = [
+        "run",
+        # No "|" here: it would split the markdown cell.
+        f"share of abs(sigma) < {RADIAL_BEARING:g} rad, first {APPROACH_SPAN:g} s",
+        "share of sigma < 0 (counter-clockwise), whole run",
+        f"max e_i from {SETTLE_FROM:g} s on [m]",
+        "reversals",
+    ]
+    body = []
+    for label, traj in rows:
+        sigma = bearings(traj)
+        head = sigma[: max(1, round(APPROACH_SPAN / traj.dt))]
+        body.append(
+            [
+                label,
+                f"{np.mean(np.abs(head) < RADIAL_BEARING):.3f}",
+                f"{np.mean(sigma < 0):.3f}",
+                f"{traj.range_error[traj.times >= SETTLE_FROM].max():.1f}",
+                str(traj.metrics()["rotation_reversals"]),
+            ]
+        )
+    return markdown(headers, body)
+
+
+def chattering_table(rows: list[tuple[str, encircle.Trajectory]]) -> str:
+    """P1's applied a and S over the last ``CLOSE_SPAN`` seconds: the numbers of chattering.png."""
+    headers = [
+        "run",
+        f"a_1 min .. max, last {CLOSE_SPAN:g} s [m/s^2]",
+        f"S_1 min .. max, last {CLOSE_SPAN:g} s [m/s]",
+        "steps between sign changes of S_1 (mean)",
+    ]
+    body = []
+    for label, traj in rows:
+        window = zoom_window(traj, CLOSE_SPAN)
+        accel, sliding = traj.accel[window, 0], traj.sliding[window, 0]
+        flips = np.count_nonzero(np.diff(np.sign(sliding)))
+        body.append(
+            [
+                label,
+                f"{accel.min():.2f} .. {accel.max():.2f}",
+                f"{sliding.min():.3g} .. {sliding.max():.3g}",
+                f"{(len(sliding) - 1) / flips:.2f}" if flips else "no change",
+            ]
+        )
+    return markdown(headers, body)
+
+
 # ---------------------------------------------------------------------------------------------
 # Figures
 
@@ -605,6 +721,7 @@ def collision_anatomy(
         "sigma_on": float(sigma[k_on, avoider]),
         "sigma_hit": float(sigma[k, avoider]),
         "accel_after": float(np.median(traj.accel[k_on:k, avoider])),
+        "closest": float(m["min_distance"]),
     }
 
 
@@ -713,7 +830,8 @@ def anatomy_text(info: dict[str, Any], seed: int, params: encircle.GuidanceParam
         f" acceleration until contact is a = {info['accel_after']:.1f} m/s^2 (a_max ="
         f" {params.accel_max:g}), which turns P{a} {turn}: sigma goes to"
         f" {info['sigma_hit']:.2f} rad and the gap to"
-        f" {info['gap_hit']:.1f} m at contact, t = {info['t_hit']:.2f} s.\n"
+        f" {info['gap_hit']:.1f} m at contact, t = {info['t_hit']:.2f} s; the closest approach"
+        f" of the run is {info['closest']:.2g} m.\n"
     )
 
 
@@ -735,9 +853,12 @@ def study(config: Config) -> str:
 
     # 1. The four paper scenarios with the paper's parameters, figures and GIFs.
     results: dict[str, dict[str, Any]] = {}
+    found: dict[str, list[dict[str, Any]]] = {}
     for name in progress(PAPER_SCENARIOS, "paper scenarios"):
         traj = run(name, paper, config)
         results[name] = analyse(traj)
+        if name != "swarm-10":  # swarm-10 never switches the repulsion on
+            found[name] = episodes(traj, SWARM_EPISODES if name == "swarm-20" else None)
         if name not in config.drawn:
             continue
         scenario = encircle.Scenario(name)
@@ -776,6 +897,8 @@ def study(config: Config) -> str:
         f" ({'same' if six['initial_order'] == PAPER_SIX_START else 'different'}), end"
         f" {six['final_order']}"
         f" ({'same' if six['final_order'] == PAPER_SIX_END else 'different'}).\n"
+        + f"\nAvoidance episodes (swarm-20: the first {SWARM_EPISODES}):\n\n"
+        + episode_table(found)
     )
 
     # 2. One-factor sweeps on paper-six and the swarms; keep paper-six's runs for the figures.
@@ -834,14 +957,18 @@ def study(config: Config) -> str:
     by_label = kept.__getitem__
     labels = [v.label for v in config.variants]
     sign_01, gain, phi_2, fine = labels[0], labels[1], labels[3], labels[5]
-    plot_chattering(
-        [
-            ("sign law, dt = 0.01 s", by_label(sign_01)),
-            ("sign law, dt = 0.001 s", by_label(fine)),
-            ("boundary layer phi = 2 m/s, dt = 0.01 s", by_label(phi_2)),
-        ],
-        params,
-        out / "chattering.png",
+    close_ups = [
+        ("sign law, dt = 0.01 s", by_label(sign_01)),
+        ("sign law, dt = 0.001 s", by_label(fine)),
+        ("boundary layer phi = 2 m/s, dt = 0.01 s", by_label(phi_2)),
+    ]
+    plot_chattering(close_ups, params, out / "chattering.png")
+    sections.append(
+        "## Chattering close-up: paper-six, P1, end of the run\n\n" + chattering_table(close_ups)
+    )
+    sections.append(
+        "## Bearings: paper-six, K = 10 against K = 210\n\n"
+        + bearing_table([("K = 10", by_label(sign_01)), ("K = 210", by_label(gain))])
     )
     plot_gain(
         by_label(sign_01),

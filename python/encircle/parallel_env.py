@@ -115,6 +115,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         self._needs_action = [mode != "analytic" for mode in self._core.control]
         self._actions = np.zeros((1, n))
         self._renderer: Any = None
+        self._extent = 3.0 * self._core.params.radius
         self._window: Any = None
 
     @functools.cache  # noqa: B019 - the same object for every call, as the API requires
@@ -135,10 +136,17 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         self._core.reset(seed)
         self.agents = list(self.possible_agents)
-        if self._renderer is not None:
+        # Frame the whole episode: the view reaches a little beyond the farthest start.
+        states, (tx, ty) = self._core.states()[0], self._core.target(0)
+        reach = float(np.hypot(states[:, 0] - tx, states[:, 1] - ty).max())
+        extent = max(3.0 * self._core.params.radius, 1.1 * reach)
+        if self._renderer is None or self._renderer.extent != extent:
+            self._renderer = None
+            self._extent = extent
+        else:
             self._renderer.reset()
-        obs = self._core.obs[0]
-        observations = {a: obs[i].copy() for a, i in self._index.items()}
+        obs = self._core.obs[0].copy()
+        observations = {a: obs[i] for a, i in self._index.items()}
         return observations, {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
@@ -171,25 +179,27 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         self._core.step(self._actions)
 
         core = self._core
-        obs, rew, term, trunc = core.obs[0], core.rewards[0], core.terminated[0], core.truncated[0]
-        coll, dist, accel, law = (
-            core.collided[0],
-            core.min_distance[0],
-            core.accel[0],
-            core.law_accel[0],
+        # One copy and a few tolist() calls: per-agent numpy scalar conversions cost more.
+        obs = core.obs[0].copy()
+        rew, term, trunc = (
+            core.rewards[0].tolist(),
+            core.terminated[0].tolist(),
+            core.truncated[0].tolist(),
         )
+        coll, dist = core.collided[0].tolist(), core.min_distance[0].tolist()
+        accel, law = core.accel[0].tolist(), core.law_accel[0].tolist()
         observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
         for agent in self.agents:
             i = self._index[agent]
-            observations[agent] = obs[i].copy()
-            rewards[agent] = float(rew[i])
-            terminations[agent] = bool(term[i])
-            truncations[agent] = bool(trunc[i])
+            observations[agent] = obs[i]
+            rewards[agent] = rew[i]
+            terminations[agent] = term[i]
+            truncations[agent] = trunc[i]
             infos[agent] = {
-                "law_accel": float(law[i]),
-                "accel": float(accel[i]),
-                "collided": bool(coll[i]),
-                "min_distance": float(dist[i]),
+                "law_accel": law[i],
+                "accel": accel[i],
+                "collided": coll[i],
+                "min_distance": dist[i],
             }
         self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
         if self.render_mode == "human":
@@ -227,6 +237,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         if self._renderer is None:
             p = self._core.params
             self._renderer = Renderer(
+                extent=self._extent,
                 radius=p.radius,
                 sensing_range=p.sensing_range,
                 collision_radius=self._core.collision_radius,

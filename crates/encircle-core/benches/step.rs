@@ -403,26 +403,43 @@ fn agent_steps(opt: &Options) {
     }
 }
 
-/// `--spin E N SECONDS`: steps one batch (one thread) for a while and prints nothing but the
-/// rate, for profilers (`perf record`, `valgrind --tool=callgrind`).
+/// `--spin E N SECONDS [WINDOW [SKIP]]`: steps one batch (one thread) for a while and prints
+/// nothing but the rate, for profilers (`perf record`, `valgrind --tool=callgrind`). Episodes
+/// are reset every WINDOW steps (default 12000); the first SKIP steps of each (default 0) are
+/// stepped untimed, to look at one phase of the episode.
 fn spin(args: &[String]) {
     let k = args.iter().position(|a| a == "--spin").unwrap();
     let num = |o: usize| args[k + o].parse::<f64>().expect("--spin E N SECONDS");
+    let opt = |o: usize, default: u64| {
+        args.get(k + o)
+            .and_then(|v| v.parse::<u64>().ok())
+            .unwrap_or(default)
+    };
     let (envs, n, seconds) = (num(1) as usize, num(2) as usize, num(3));
+    let (window, skip) = (opt(4, EPISODE_STEPS).max(1), opt(5, 0));
     let scenario = annulus(n);
     let mut sim = batch(&scenario, envs, 1, SearchMethod::Auto);
-    let start = Instant::now();
-    let mut steps = 0u64;
-    while start.elapsed().as_secs_f64() < seconds {
-        for _ in 0..1000 {
+    let (mut busy, mut steps, mut since_reset) = (Duration::ZERO, 0u64, 0u64);
+    while busy.as_secs_f64() < seconds {
+        if since_reset == window {
+            reset_all(&mut sim, &scenario);
+            since_reset = 0;
+        }
+        if since_reset < skip {
+            sim.step(None, 1).unwrap();
+            since_reset += 1;
+            continue;
+        }
+        let chunk = (window - since_reset).min(1000);
+        let start = Instant::now();
+        for _ in 0..chunk {
             sim.step(None, 1).unwrap();
         }
-        steps += 1000;
-        if steps % EPISODE_STEPS == 0 {
-            reset_all(&mut sim, &scenario);
-        }
+        busy += start.elapsed();
+        steps += chunk;
+        since_reset += chunk;
     }
-    let rate = (steps * (envs * n) as u64) as f64 / start.elapsed().as_secs_f64();
+    let rate = (steps * (envs * n) as u64) as f64 / busy.as_secs_f64();
     println!("{{\"kind\": \"spin\", \"agent_steps_per_s\": {rate:.1}}}");
 }
 
