@@ -95,8 +95,11 @@ def fmt_ratio(a: float | None, b: float | None) -> str:
 def table(header: list[str], rows: list[list[str]]) -> str:
     """A Markdown pipe table, columns padded."""
     widths = [max(len(str(r[k])) for r in [header, *rows]) for k in range(len(header))]
-    lines = ["| " + " | ".join(str(c).rjust(w) for c, w in zip(r, widths)) + " |" for r in rows]
-    head = "| " + " | ".join(h.ljust(w) for h, w in zip(header, widths)) + " |"
+    lines = [
+        "| " + " | ".join(str(c).rjust(w) for c, w in zip(r, widths, strict=True)) + " |"
+        for r in rows
+    ]
+    head = "| " + " | ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)) + " |"
     rule = "|" + "|".join("-" * (w + 1) + ":" for w in widths) + "|"
     return "\n".join([head, rule, *lines])
 
@@ -179,7 +182,7 @@ def run_rust(args: argparse.Namespace) -> dict[str, Any]:
     lines = [json.loads(x) for x in proc.stdout.splitlines() if x.startswith("{")]
     print(f"(build + run {time.perf_counter() - start:.0f} s)")
     out: dict[str, Any] = {"command": shlex.join(cmd), "batch": {}, "kernel": {}, "query": {}}
-    out["swarm"] = []
+    out["swarm"], out["crossover"] = [], {}
     for x in lines:
         if x["kind"] == "config":
             out["config"] = x
@@ -191,6 +194,8 @@ def run_rust(args: argparse.Namespace) -> dict[str, Any]:
             out["query"][(x["n"], x["search"])] = x["queries_per_s"]
         elif x["kind"] == "swarm":
             out["swarm"].append(x)
+        elif x["kind"] == "crossover":
+            out["crossover"][x["n"]] = x
     return out
 
 
@@ -216,6 +221,16 @@ def print_rust(rust: dict[str, Any]) -> None:
         rows = []
         for n in sorted({n for n, _ in rust["query"]}):
             brute, grid = rust["query"].get((n, "brute")), rust["query"].get((n, "grid"))
+            rows.append([str(n), fmt_rate(brute), fmt_rate(grid), fmt_ratio(grid, brute)])
+        print(table(["n", "brute force", "grid", "grid / brute"], rows))
+    if rust["crossover"]:
+        print(
+            "\nFull step, one environment, whole episodes: brute force against grid for small n\n"
+            "(SearchMethod::Auto uses brute force up to 32 pursuers), agent-steps/s:\n"
+        )
+        rows = []
+        for n, x in sorted(rust["crossover"].items()):
+            brute, grid = x["brute_agent_steps_per_s"], x["grid_agent_steps_per_s"]
             rows.append([str(n), fmt_rate(brute), fmt_rate(grid), fmt_ratio(grid, brute)])
         print(table(["n", "brute force", "grid", "grid / brute"], rows))
 
@@ -276,7 +291,8 @@ def print_swarm(rust: dict[str, Any], plot: Path | None) -> dict[int, dict[str, 
         for key, (label, style) in styles.items():
             pts = [(n, series[n][key]) for n in ns if key in series[n]]
             if pts:
-                ax.plot(*zip(*pts), style, label=label)
+                xs, ys = zip(*pts, strict=True)
+                ax.plot(xs, ys, style, label=label)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("pursuers n (one environment)")
@@ -353,7 +369,8 @@ def run_python(args: argparse.Namespace) -> dict[tuple[int, int], dict[str, floa
             "numpy": numpy_chunk(envs, n),
         }
         out[(envs, n)] = compare(alts, args.seconds, args.repeat)
-        print(f"  {envs} x {n}: " + ", ".join(f"{k} {fmt_rate(v)}" for k, v in out[(envs, n)].items()))
+        rates = ", ".join(f"{k} {fmt_rate(v)}" for k, v in out[(envs, n)].items())
+        print(f"  {envs} x {n}: {rates}")
     return out
 
 
@@ -668,9 +685,7 @@ def run_render(args: argparse.Namespace) -> dict[int, dict[str, float]]:
             return 20
 
         out[n] = compare({"render": render, "step_render": step_render}, args.seconds, args.repeat)
-    rows = [
-        [str(n), fmt_rate(r["render"]), fmt_rate(r["step_render"])] for n, r in out.items()
-    ]
+    rows = [[str(n), fmt_rate(r["render"]), fmt_rate(r["step_render"])] for n, r in out.items()]
     print(table(["n", "ParallelEnv.render()", "step + render"], rows))
     cmd = [sys.executable, str(ROOT / "benchmarks" / "bench_render.py")]
     cmd += ["--frames", "200", "--mpl-frames", "20", "--repeat", "1"] if args.quick else []

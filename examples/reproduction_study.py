@@ -482,12 +482,13 @@ def bearing_table(rows: list[tuple[str, encircle.Trajectory]]) -> str:
     for label, traj in rows:
         sigma = bearings(traj)
         head = sigma[: max(1, round(APPROACH_SPAN / traj.dt))]
+        late = traj.range_error[traj.times >= SETTLE_FROM]  # empty in runs shorter than that
         body.append(
             [
                 label,
                 f"{np.mean(np.abs(head) < RADIAL_BEARING):.3f}",
                 f"{np.mean(sigma < 0):.3f}",
-                f"{traj.range_error[traj.times >= SETTLE_FROM].max():.1f}",
+                fmt(float(late.max()) if late.size else None, ".1f"),
                 str(traj.metrics()["rotation_reversals"]),
             ]
         )
@@ -595,7 +596,7 @@ def plot_phi_tradeoff(rows: list[tuple[float, dict[str, Any]]], path: Path) -> N
     panels = (
         ("sliding_sign_changes_per_second", "sign changes of $S$ [1/s]", "(a) chattering of S"),
         ("tv_accel", "TV($a$) per second [m/s$^3$]", "(b) total variation of $a$"),
-        ("time_to_enclose", "time to enclose [s]", "(c) all $|e_i| < 2$ m from"),
+        ("time_to_enclose", "time to enclose [s]", "(c) time to enclose (all $|e_i| < 2$ m)"),
         ("steady_error", "mean $|e_i|$, last 5 s [m]", "(d) steady-state range error"),
     )
     for idx, (key, ylabel, title) in enumerate(panels):

@@ -143,7 +143,7 @@ def test_exported_toml_runs_like_the_builtin(tmp_path: Path) -> None:
     path = tmp_path / "join.toml"
     path.write_text(encircle.Scenario("paper-join").to_toml())
     for source, folder in ((str(path), "from-file"), ("paper-join", "builtin")):
-        argv = ["run", source, "--out", str(tmp_path / folder), "--duration", "4"]
+        argv = ["run", source, "--out", str(tmp_path / folder), "--duration", "2"]
         assert cli.main(argv) == 0
     from_file = load_metrics(tmp_path / "from-file" / "paper-join" / "metrics.json")
     builtin = load_metrics(tmp_path / "builtin" / "paper-join" / "metrics.json")
@@ -208,7 +208,7 @@ def test_malformed_toml_names_the_file(tmp_path: Path, capsys: pytest.CaptureFix
     bad.write_text('name = "bad"\n[[pursuers]]\nrange = 300.0\nangle = 0.0\nbearing = "x"\n')
     assert cli.main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert "bad.toml" in err and "pursuers" in err, err
+    assert "bad.toml" in err and "bearing" in err, err
 
 
 def test_unparsable_number_is_an_argparse_error(capsys: pytest.CaptureFixture[str]) -> None:

@@ -10,8 +10,9 @@
 //!   [--quick]` prints agent-steps/s directly, one JSON object per line, which
 //!   `benchmarks/run.py` parses: the (E, n) grid at one thread and all threads, a
 //!   decomposition of one step (the bare law + arc against the full step with its metrics),
-//!   the nearest-colliding query brute force against grid, and the one-environment swarm
-//!   scaling (n up to 4000) under each search method.
+//!   the nearest-colliding query brute force against grid, the full step brute force against
+//!   grid for small n (where [`SearchMethod::Auto`] should switch), and the one-environment
+//!   swarm scaling (n up to 4000) under each search method. `--only batch,swarm` runs a subset.
 //!
 //! Every figure is the best of `R` timed runs of at least `S` seconds each (the least disturbed
 //! by other load on a shared machine). Episodes are `random-annulus` (pursuers 200-700 m from
@@ -143,7 +144,7 @@ struct Options {
     seconds: f64,
     repeat: usize,
     quick: bool,
-    /// Sections to run (`batch`, `kernel`, `query`, `swarm`); empty: all.
+    /// Sections to run (`batch`, `kernel`, `query`, `crossover`, `swarm`); empty: all.
     only: Vec<String>,
 }
 
@@ -192,8 +193,13 @@ fn best_rate(seconds: f64, repeat: usize, mut chunk: impl FnMut() -> u64) -> f64
 
 /// Agent-steps/s of `BatchSim::step(None, 1)` over E x n.
 fn batch_rate(envs: usize, n: usize, threads: usize, opt: &Options) -> f64 {
+    search_rate(envs, n, threads, SearchMethod::Auto, opt)
+}
+
+/// [`batch_rate`] with a given neighbour search.
+fn search_rate(envs: usize, n: usize, threads: usize, search: SearchMethod, opt: &Options) -> f64 {
     let scenario = annulus(n);
-    let mut sim = batch(&scenario, envs, threads, SearchMethod::Auto);
+    let mut sim = batch(&scenario, envs, threads, search);
     // About 20k agent-steps per chunk, so the clock is read rarely.
     let steps_per_chunk = (20_000 / (envs * n)).max(1) as u64;
     let mut since_reset = 0u64;
@@ -376,6 +382,18 @@ fn agent_steps(opt: &Options) {
                 search_name(method)
             );
         }
+    }
+    // Where the grid starts to pay: whole episodes of one environment, brute force vs grid.
+    for &n in &[6usize, 8, 12, 16, 24, 32, 48] {
+        if !opt.runs("crossover") {
+            break;
+        }
+        let brute = search_rate(1, n, 1, SearchMethod::BruteForce, opt);
+        let grid = search_rate(1, n, 1, SearchMethod::Grid, opt);
+        println!(
+            "{{\"kind\": \"crossover\", \"n\": {n}, \"brute_agent_steps_per_s\": {brute:.1}, \
+             \"grid_agent_steps_per_s\": {grid:.1}}}"
+        );
     }
     let (window, seconds) = if opt.quick { (20, 0.1) } else { (100, 0.5) };
     let sizes: &[usize] = &[10, 30, 100, 300, 1000, 2000, 4000];

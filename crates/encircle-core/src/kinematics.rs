@@ -46,6 +46,7 @@ pub struct PursuerState {
 /// The target. The paper's target is stationary; the velocity is here so that a moving target
 /// can be added without changing the state layout. The guidance law assumes it is zero.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TargetState {
     /// East position [m].
     pub x: f64,

@@ -101,6 +101,76 @@ impl InitialPursuer {
     }
 }
 
+/// One `[[pursuers]]` table as written: either the polar or the Cartesian keys. Parsed as one
+/// struct (not an untagged enum) so that a misspelt key is reported by name.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PursuerEntry {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    range: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    angle: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bearing: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    x: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    y: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    heading: Option<f64>,
+}
+
+impl PursuerEntry {
+    fn parse(&self, k: usize) -> std::result::Result<InitialPursuer, String> {
+        match *self {
+            Self {
+                range: Some(range),
+                angle: Some(angle),
+                bearing: Some(bearing),
+                x: None,
+                y: None,
+                heading: None,
+            } => Ok(InitialPursuer::Polar {
+                range,
+                angle,
+                bearing,
+            }),
+            Self {
+                x: Some(x),
+                y: Some(y),
+                heading: Some(heading),
+                range: None,
+                angle: None,
+                bearing: None,
+            } => Ok(InitialPursuer::Cartesian { x, y, heading }),
+            _ => Err(format!(
+                "pursuers[{k}] needs either range, angle and bearing, or x, y and heading"
+            )),
+        }
+    }
+
+    fn from(p: &InitialPursuer) -> Self {
+        match *p {
+            InitialPursuer::Polar {
+                range,
+                angle,
+                bearing,
+            } => Self {
+                range: Some(range),
+                angle: Some(angle),
+                bearing: Some(bearing),
+                ..Self::default()
+            },
+            InitialPursuer::Cartesian { x, y, heading } => Self {
+                x: Some(x),
+                y: Some(y),
+                heading: Some(heading),
+                ..Self::default()
+            },
+        }
+    }
+}
+
 /// Pursuers drawn uniformly: range in `range` [m], polar angle in [0, 2 pi), bearing in
 /// `bearing` [rad].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -165,7 +235,7 @@ struct ScenarioFile {
     params: GuidanceParams,
     duration: Option<f64>,
     dt: Option<f64>,
-    pursuers: Option<Vec<InitialPursuer>>,
+    pursuers: Option<Vec<PursuerEntry>>,
     random_annulus: Option<RandomAnnulus>,
 }
 
@@ -271,7 +341,13 @@ impl Scenario {
         };
         let raw: ScenarioFile = toml::from_str(text).map_err(|e| file_err(e.to_string()))?;
         let layout = match (raw.pursuers, raw.random_annulus) {
-            (Some(list), None) => Layout::Pursuers(list),
+            (Some(list), None) => Layout::Pursuers(
+                list.iter()
+                    .enumerate()
+                    .map(|(k, p)| p.parse(k))
+                    .collect::<std::result::Result<_, _>>()
+                    .map_err(file_err)?,
+            ),
             (None, Some(annulus)) => Layout::RandomAnnulus(annulus),
             _ => {
                 return Err(file_err(
@@ -298,7 +374,7 @@ impl Scenario {
     /// The scenario as TOML text that [`Scenario::from_toml`] reads back to an equal scenario.
     pub fn to_toml(&self) -> String {
         let (pursuers, random_annulus) = match &self.layout {
-            Layout::Pursuers(list) => (Some(list.clone()), None),
+            Layout::Pursuers(list) => (Some(list.iter().map(PursuerEntry::from).collect()), None),
             Layout::RandomAnnulus(a) => (None, Some(*a)),
         };
         let file = ScenarioFile {
