@@ -1,28 +1,31 @@
 """Every encircle benchmark in one run, side by side and as ratios (the tables of BENCHMARKS.md).
 
-    python benchmarks/run.py                 # everything, about 5-8 minutes on 2 cores
+    python benchmarks/run.py                 # everything, about 5 minutes on 2 cores
     python benchmarks/run.py --quick         # smoke run, about 2 minutes (mostly the Rust build)
-    python benchmarks/run.py --only python,parallel --seconds 1
+    python benchmarks/run.py --only grid,parallel --seconds 1
 
 Sections (``--only`` takes a comma-separated subset):
 
-- ``rust``: ``cargo bench -p encircle-core --bench step -- --agent-steps``, the pure-Rust
-  batched engine (law + step) for (E, n) in {(1, 6), (64, 6), (1024, 6), (256, 20)} at one thread
-  and all threads, the bare law + arc against the full step, the nearest-colliding query (brute
-  force against grid) and the swarm scaling (one environment, n = 10 ... 4000, each search
-  method), parsed from its JSON lines;
-- ``python``: the same grid through ``encircle.BatchEnv`` (one physics step per decision, and
-  decision_dt = 0.25 s, i.e. 25 physics steps per call), with the NumPy baseline of
-  ``benchmarks/numpy_baseline.py`` measured round-robin with it;
+- ``grid``: agent-steps/s for (E, n) in {(1, 6), (64, 6), (1024, 6), (256, 20)}, one thread and
+  all threads, of the pure-Rust batched engine (law + step, ``BatchSim::step`` in the bench
+  binary ``cargo bench -p encircle-core --bench step -- --batch E N THREADS SUBSTEPS``, 1 or 25
+  physics steps per call), of ``encircle.BatchEnv`` (decision_dt = dt, one physics step per
+  decision, and decision_dt = 0.25 s, 25 per call) and of the NumPy baseline
+  (``benchmarks/numpy_baseline.py``), all timed in alternation;
+- ``rust``: the rest of the bench binary's ``--agent-steps`` mode: the bare law + arc against the
+  full step, the nearest-colliding query (brute force against grid), the brute/grid crossover
+  for small n, and the swarm scaling (one environment, n = 10 ... 4000, each search method),
+  with its plot (``benchmarks/swarm_scaling.png``);
 - ``parallel``: env-steps/s of the PettingZoo ParallelEnv (``encircle_v0.parallel_env``) for
   n = 4, 6, 8, 16 at decision_dt = dt and 0.25 s, against MPE2 ``simple_formation_v1`` and a
-  PettingZoo ParallelEnv with no physics at all (the floor of the dict API), round-robin;
+  PettingZoo ParallelEnv with no physics at all (the floor of the dict API);
 - ``sb3``: the share of SB3 PPO's ``learn`` wall-clock spent in ``EncircleVecEnv.step_wait``;
 - ``render``: ``rgb_array`` frames/s of the ParallelEnv, and ``benchmarks/bench_render.py``.
 
 Each rate is the best of ``--repeat`` timed runs of at least ``--seconds`` each, the least
 disturbed by other load (this machine is shared); alternatives compared in a ratio are timed in
-alternation, so that a burst of load hits them alike. No figure is asserted anywhere.
+alternation, so that a burst of load hits them alike. No figure is asserted anywhere. A final
+table checks the project's targets.
 """
 
 from __future__ import annotations
@@ -51,9 +54,10 @@ import numpy_baseline as nb  # noqa: E402 - lives next to this script
 DT = 0.01
 GRID = [(1, 6), (64, 6), (1024, 6), (256, 20)]
 PARALLEL_N = [4, 6, 8, 16]
-SECTIONS = ["rust", "python", "parallel", "sb3", "render"]
+SECTIONS = ["rust", "grid", "parallel", "sb3", "render"]
 
-Chunk = Callable[[], int]
+Chunk = Callable[[], int]  # does some work, returns its units (agent-steps, env-steps, frames)
+Measure = Callable[[], float]  # one timed run, returns a rate
 
 
 # ------------------------------------------------------------------------------------------------
@@ -61,18 +65,26 @@ Chunk = Callable[[], int]
 # ------------------------------------------------------------------------------------------------
 
 
-def compare(alternatives: dict[str, Chunk], seconds: float, repeat: int) -> dict[str, float]:
-    """Best units/s of each alternative; each ``chunk()`` does some work and returns its units.
-    The timed runs alternate between the alternatives (round-robin), ``repeat`` runs each."""
-    for chunk in alternatives.values():
-        chunk()  # warm-up
+def timed(chunk: Chunk, seconds: float) -> Measure:
+    """One timed run of ``chunk`` (called until ``seconds`` have passed) as a measure."""
+
+    def measure() -> float:
+        start, units = time.perf_counter(), 0
+        while time.perf_counter() - start < seconds:
+            units += chunk()
+        return units / (time.perf_counter() - start)
+
+    chunk()  # warm-up
+    return measure
+
+
+def compare(alternatives: dict[str, Measure], repeat: int) -> dict[str, float]:
+    """Best rate of each alternative over ``repeat`` runs; the runs alternate between the
+    alternatives (round-robin), so that a burst of load hits them alike."""
     best = dict.fromkeys(alternatives, 0.0)
     for _ in range(repeat):
-        for name, chunk in alternatives.items():
-            start, units = time.perf_counter(), 0
-            while time.perf_counter() - start < seconds:
-                units += chunk()
-            best[name] = max(best[name], units / (time.perf_counter() - start))
+        for name, measure in alternatives.items():
+            best[name] = max(best[name], measure())
     return best
 
 
@@ -166,28 +178,58 @@ def machine() -> dict[str, Any]:
 # ------------------------------------------------------------------------------------------------
 
 
-def run_rust(args: argparse.Namespace) -> dict[str, Any]:
-    """Builds and runs the bench binary's ``--agent-steps`` mode; returns its parsed lines."""
-    cmd = ["cargo", "bench", "-p", "encircle-core", "--bench", "step", "--", "--agent-steps"]
-    if args.quick:
-        cmd.append("--quick")
-    else:
-        cmd += ["--seconds", str(args.seconds), "--repeat", str(args.repeat)]
+def build_rust() -> Path:
+    """Builds the bench binary (``cargo bench --no-run``) and returns its path."""
+    cmd = ["cargo", "bench", "-p", "encircle-core", "--bench", "step", "--no-run"]
     print("$", shlex.join(cmd), flush=True)
     start = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    proc = subprocess.run([*cmd, "--message-format=json"], cwd=ROOT, capture_output=True, text=True)
     if proc.returncode != 0:
         print(proc.stderr[-3000:])
         raise RuntimeError(f"{shlex.join(cmd)} failed with status {proc.returncode}")
-    lines = [json.loads(x) for x in proc.stdout.splitlines() if x.startswith("{")]
-    print(f"(build + run {time.perf_counter() - start:.0f} s)")
-    out: dict[str, Any] = {"command": shlex.join(cmd), "batch": {}, "kernel": {}, "query": {}}
+    for line in proc.stdout.splitlines():
+        msg = json.loads(line)
+        if msg.get("reason") == "compiler-artifact" and msg["target"]["name"] == "step":
+            exe = msg.get("executable")
+            if exe:
+                print(f"(built in {time.perf_counter() - start:.0f} s: {exe})")
+                return Path(exe)
+    raise RuntimeError("cargo built no `step` bench executable")
+
+
+def rust_lines(exe: Path, flags: list[str]) -> list[dict[str, Any]]:
+    """Runs the bench binary with ``flags`` and returns its JSON lines."""
+    proc = subprocess.run([str(exe), *flags], cwd=ROOT, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{exe.name} {shlex.join(flags)} failed: {proc.stderr[-2000:]}")
+    return [json.loads(x) for x in proc.stdout.splitlines() if x.startswith("{")]
+
+
+def rust_batch(
+    exe: Path, envs: int, n: int, threads: int, substeps: int, seconds: float
+) -> Measure:
+    """One timed run of ``BatchSim::step(None, substeps)`` in the bench binary, as a measure."""
+    flags = ["--batch", str(envs), str(n), str(threads), str(substeps)]
+    flags += ["--seconds", str(seconds), "--repeat", "1"]
+    return lambda: rust_lines(exe, flags)[0]["agent_steps_per_s"]
+
+
+def run_rust(args: argparse.Namespace, exe: Path) -> dict[str, Any]:
+    """The bench binary's ``--agent-steps`` mode (all but the (E, n) grid, which the ``grid``
+    section interleaves with Python); returns its parsed lines."""
+    flags = ["--agent-steps", "--only", "kernel,query,crossover,swarm"]
+    flags += ["--quick"] if args.quick else []
+    flags += ["--seconds", str(args.seconds), "--repeat", str(args.repeat)]
+    cmd = ["cargo", "bench", "-p", "encircle-core", "--bench", "step", "--", *flags]
+    print("$", shlex.join(cmd), flush=True)
+    start = time.perf_counter()
+    lines = rust_lines(exe, flags)
+    print(f"({time.perf_counter() - start:.0f} s)")
+    out: dict[str, Any] = {"command": shlex.join(cmd), "kernel": {}, "query": {}}
     out["swarm"], out["crossover"] = [], {}
     for x in lines:
         if x["kind"] == "config":
             out["config"] = x
-        elif x["kind"] == "batch":
-            out["batch"][(x["envs"], x["n"], x["threads"])] = x["agent_steps_per_s"]
         elif x["kind"] == "kernel":
             out["kernel"][x["n"]] = x
         elif x["kind"] == "query":
@@ -200,16 +242,10 @@ def run_rust(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def print_rust(rust: dict[str, Any]) -> None:
-    section("Pure-Rust batched engine (BatchSim::step, law + exact arc + metrics), agent-steps/s")
-    threads_all = rust.get("config", {}).get("threads_all", "?")
-    rows = []
-    for e, n in GRID:
-        one, all_ = rust["batch"].get((e, n, 1)), rust["batch"].get((e, n, 0))
-        rows.append([f"{e} x {n}", fmt_rate(one), fmt_rate(all_), fmt_ratio(all_, one)])
-    print(table(["E x n", "1 thread", f"all ({threads_all}) threads", "scaling"], rows))
+    section("Pure-Rust engine: where a step's time goes, and the neighbour search")
     if rust["kernel"]:
-        print("\nOne environment, one thread: the bare law + arc (geometry, Algorithm 1, law, arc;")
-        print("no metrics, no closest-approach pass) against the full step.\n")
+        print("One environment, one thread: the bare law + arc (geometry, Algorithm 1, law, arc;")
+        print("no metrics, no closest-approach pass) against the full step, agent-steps/s.\n")
         rows = []
         for n, k in sorted(rust["kernel"].items()):
             kern, full = k["kernel_agent_steps_per_s"], k["step_agent_steps_per_s"]
@@ -351,94 +387,69 @@ def numpy_chunk(envs: int, n: int) -> Chunk:
     return chunk
 
 
-def run_python(args: argparse.Namespace) -> dict[tuple[int, int], dict[str, float]]:
-    section("Python batched API (encircle.BatchEnv) and the NumPy baseline, agent-steps/s")
+def run_grid(args: argparse.Namespace, exe: Path) -> dict[tuple[int, int], dict[str, float]]:
+    """The (E, n) grid: the Rust bench binary, BatchEnv and NumPy, timed in alternation."""
+    section("(E, n) grid: Rust engine, Python BatchEnv and NumPy, timed in alternation")
     print(
-        "BatchEnv: analytic law, actions None, on_collision='penalize'; agent-steps count physics\n"
-        "steps (decision_dt = 0.25 s: 25 per call). Observations, rewards and numpy buffers are\n"
-        "produced at every call. NumPy: benchmarks/numpy_baseline.py `step` (law + arc only).\n",
+        "Rust: BatchSim::step(None, s) in the bench binary, s = 1 or 25 physics steps per call.\n"
+        "BatchEnv: analytic law, actions None, on_collision='penalize'; agent-steps count\n"
+        "physics steps (decision_dt = dt: 1 per call; 0.25 s: 25 per call); observations,\n"
+        "rewards and numpy buffers are produced at every call.\n"
+        "NumPy: benchmarks/numpy_baseline.py `step` (law + arc only, no metrics).\n"
+        "1T: one thread; all: every core (rayon).\n",
         flush=True,
     )
     out = {}
+    sec = args.seconds
     for envs, n in GRID:
         alts = {
-            "dt_1": batch_env_chunk(envs, n, 1, DT),
-            "dt_all": batch_env_chunk(envs, n, 0, DT),
-            "025_1": batch_env_chunk(envs, n, 1, 0.25),
-            "025_all": batch_env_chunk(envs, n, 0, 0.25),
-            "numpy": numpy_chunk(envs, n),
+            "rust_1": rust_batch(exe, envs, n, 1, 1, sec),
+            "rust_all": rust_batch(exe, envs, n, 0, 1, sec),
+            "dt_1": timed(batch_env_chunk(envs, n, 1, DT), sec),
+            "dt_all": timed(batch_env_chunk(envs, n, 0, DT), sec),
+            "rust25_1": rust_batch(exe, envs, n, 1, 25, sec),
+            "rust25_all": rust_batch(exe, envs, n, 0, 25, sec),
+            "025_1": timed(batch_env_chunk(envs, n, 1, 0.25), sec),
+            "025_all": timed(batch_env_chunk(envs, n, 0, 0.25), sec),
+            "numpy": timed(numpy_chunk(envs, n), sec),
         }
-        out[(envs, n)] = compare(alts, args.seconds, args.repeat)
+        out[(envs, n)] = compare(alts, args.repeat)
         rates = ", ".join(f"{k} {fmt_rate(v)}" for k, v in out[(envs, n)].items())
-        print(f"  {envs} x {n}: {rates}")
+        print(f"  {envs} x {n}: {rates}", flush=True)
     return out
 
 
-def print_grid(rust: dict[str, Any] | None, py: dict[tuple[int, int], dict[str, float]]) -> None:
-    section("Side by side: (E, n) grid, agent-steps/s")
-    r = (rust or {}).get("batch", {})
-    rows = []
-    for envs, n in GRID:
-        p = py.get((envs, n), {})
-        rows.append(
-            [
-                f"{envs} x {n}",
-                fmt_rate(r.get((envs, n, 1))),
-                fmt_rate(r.get((envs, n, 0))),
-                fmt_rate(p.get("dt_1")),
-                fmt_rate(p.get("dt_all")),
-                fmt_rate(p.get("025_1")),
-                fmt_rate(p.get("025_all")),
-                fmt_rate(p.get("numpy")),
-            ]
-        )
-    print(
-        table(
-            [
-                "E x n",
-                "Rust 1T",
-                "Rust all",
-                "BatchEnv dt 1T",
-                "BatchEnv dt all",
-                "BatchEnv 0.25 1T",
-                "BatchEnv 0.25 all",
-                "NumPy",
-            ],
-            rows,
-        )
-    )
+def print_grid(grid: dict[tuple[int, int], dict[str, float]]) -> None:
+    print("\nagent-steps/s:\n")
+    cols = [
+        ("Rust 1T", "rust_1"),
+        ("Rust all", "rust_all"),
+        ("BatchEnv dt 1T", "dt_1"),
+        ("BatchEnv dt all", "dt_all"),
+        ("Rust x25 1T", "rust25_1"),
+        ("Rust x25 all", "rust25_all"),
+        ("BatchEnv 0.25 1T", "025_1"),
+        ("BatchEnv 0.25 all", "025_all"),
+        ("NumPy", "numpy"),
+    ]
+    rows = [[f"{e} x {n}"] + [fmt_rate(grid[(e, n)].get(key)) for _, key in cols] for e, n in grid]
+    print(table(["E x n"] + [c for c, _ in cols], rows))
     print("\nRatios (> 1: the first is faster):\n")
-    rows = []
-    for envs, n in GRID:
-        p = py.get((envs, n), {})
-        r1, ra = r.get((envs, n, 1)), r.get((envs, n, 0))
-        rows.append(
-            [
-                f"{envs} x {n}",
-                fmt_ratio(r1, p.get("numpy")),
-                fmt_ratio(ra, p.get("numpy")),
-                fmt_ratio(r1, p.get("dt_1")),
-                fmt_ratio(ra, p.get("dt_all")),
-                fmt_ratio(r1, p.get("025_1")),
-                fmt_ratio(ra, p.get("025_all")),
-                fmt_ratio(p.get("dt_1"), p.get("numpy")),
-            ]
-        )
-    print(
-        table(
-            [
-                "E x n",
-                "Rust 1T / NumPy",
-                "Rust all / NumPy",
-                "Rust / BatchEnv dt (1T)",
-                "(all)",
-                "Rust / BatchEnv 0.25 (1T)",
-                "(all)",
-                "BatchEnv dt 1T / NumPy",
-            ],
-            rows,
-        )
-    )
+    pairs = [
+        ("Rust 1T / NumPy", "rust_1", "numpy"),
+        ("Rust all / NumPy", "rust_all", "numpy"),
+        ("Rust / BatchEnv dt, 1T", "rust_1", "dt_1"),
+        ("all", "rust_all", "dt_all"),
+        ("Rust x25 / BatchEnv 0.25, 1T", "rust25_1", "025_1"),
+        ("all", "rust25_all", "025_all"),
+        ("Rust all / 1T", "rust_all", "rust_1"),
+        ("BatchEnv dt 1T / NumPy", "dt_1", "numpy"),
+    ]
+    rows = [
+        [f"{e} x {n}"] + [fmt_ratio(grid[(e, n)].get(a), grid[(e, n)].get(b)) for _, a, b in pairs]
+        for e, n in grid
+    ]
+    print(table(["E x n"] + [p for p, _, _ in pairs], rows))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -531,12 +542,12 @@ def run_parallel(args: argparse.Namespace) -> dict[int, dict[str, float]]:
             env = encircle.encircle_v0.parallel_env(
                 n_pursuers=n, decision_dt=ddt, control="residual", on_collision="penalize"
             )
-            alts[label] = parallel_chunk(env, -1.0, (1,))
+            alts[label] = timed(parallel_chunk(env, -1.0, (1,)), args.seconds)
         if simple_formation_v1 is not None:
             mpe = simple_formation_v1.parallel_env(N=n, continuous_actions=True)
-            alts["mpe2"] = parallel_chunk(mpe, 0.0, (5,))
-        alts["floor"] = parallel_chunk(floor_env(n), -1.0, (1,))
-        out[n] = compare(alts, args.seconds, args.repeat)
+            alts["mpe2"] = timed(parallel_chunk(mpe, 0.0, (5,)), args.seconds)
+        alts["floor"] = timed(parallel_chunk(floor_env(n), -1.0, (1,)), args.seconds)
+        out[n] = compare(alts, args.repeat)
         print(f"  n = {n}: " + ", ".join(f"{k} {fmt_rate(v)}" for k, v in out[n].items()))
     rows = []
     for n, r in out.items():
@@ -576,7 +587,10 @@ def run_parallel(args: argparse.Namespace) -> dict[int, dict[str, float]]:
 # ------------------------------------------------------------------------------------------------
 
 
-def run_sb3(args: argparse.Namespace) -> dict[str, float]:
+def run_sb3(args: argparse.Namespace) -> dict[str, Any]:
+    """PPO ``learn`` over ``EncircleVecEnv`` with the environment's step_wait timed, once with
+    torch and the engine on every core (the defaults) and once with each on one thread
+    (``torch.set_num_threads(1)``, ``threads=1``), which keeps them from contending."""
     section("SB3 PPO: share of learn() wall-clock spent in the environment")
     import torch
     from stable_baselines3 import PPO
@@ -604,43 +618,54 @@ def run_sb3(args: argparse.Namespace) -> dict[str, float]:
             return out
 
     num_envs, n_steps, rollouts = (4, 32, 2) if args.quick else (16, 128, 3)
-    inner = TimedVecEnv(num_envs, n_pursuers=6, control="residual")
-    venv = VecMonitor(inner)
-    # The project's training settings (encircle.training.build): 64x64 MLP, batch 2048, 5 epochs.
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        n_steps=n_steps,
-        batch_size=min(2048, venv.num_envs * n_steps),
-        n_epochs=5,
-        policy_kwargs={"log_std_init": -1.5, "net_arch": [64, 64]},
-        device="cpu",
-        seed=0,
-        verbose=0,
-    )
-    total = rollouts * venv.num_envs * n_steps
-    start = time.perf_counter()
-    model.learn(total_timesteps=total)
-    wall = time.perf_counter() - start
-    share = inner.env_seconds / wall
+    batch_size = min(2048, num_envs * 6 * n_steps)
     print(
         f"EncircleVecEnv({num_envs}, n_pursuers=6, control='residual', decision_dt=0.25): "
-        f"{venv.num_envs} slots; PPO n_steps={n_steps}, batch "
-        f"{min(2048, venv.num_envs * n_steps)}, 5 epochs, torch {torch.get_num_threads()} threads\n"
+        f"{num_envs * 6} slots; PPO n_steps={n_steps}, batch {batch_size}, 5 epochs, 64x64 MLP\n"
+        f"(the settings of encircle.training), {rollouts} rollouts\n"
     )
-    rows = [
-        [
-            f"{total}",
-            f"{wall:.2f}",
-            f"{inner.env_seconds:.3f}",
-            f"{100 * share:.1f}%",
-            fmt_rate(total / wall),
-            fmt_rate(inner.steps * venv.num_envs / inner.env_seconds),
-        ]
-    ]
+    out: dict[str, Any] = {}
+    rows = []
+    torch_default = torch.get_num_threads()
+    for threads in (0, 1):
+        torch.set_num_threads(torch_default if threads == 0 else 1)
+        inner = TimedVecEnv(num_envs, n_pursuers=6, control="residual", threads=threads)
+        venv = VecMonitor(inner)
+        model = PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=n_steps,
+            batch_size=batch_size,
+            n_epochs=5,
+            policy_kwargs={"log_std_init": -1.5, "net_arch": [64, 64]},
+            device="cpu",
+            seed=0,
+            verbose=0,
+        )
+        total = rollouts * venv.num_envs * n_steps
+        start = time.perf_counter()
+        model.learn(total_timesteps=total)
+        wall = time.perf_counter() - start
+        share = inner.env_seconds / wall
+        out[threads] = {"wall": wall, "env": inner.env_seconds, "share": share, "steps": total}
+        rows.append(
+            [
+                f"{torch.get_num_threads()}",
+                "all" if threads == 0 else str(threads),
+                f"{total}",
+                f"{wall:.2f}",
+                f"{inner.env_seconds:.3f}",
+                f"{100 * share:.1f}%",
+                fmt_rate(total / wall),
+                fmt_rate(inner.steps * venv.num_envs / inner.env_seconds),
+            ]
+        )
+    torch.set_num_threads(torch_default)
     print(
         table(
             [
+                "torch threads",
+                "engine threads",
                 "agent-steps",
                 "learn() s",
                 "step_wait + reset s",
@@ -651,7 +676,7 @@ def run_sb3(args: argparse.Namespace) -> dict[str, float]:
             rows,
         )
     )
-    return {"wall": wall, "env": inner.env_seconds, "share": share, "steps": total}
+    return out
 
 
 # ------------------------------------------------------------------------------------------------
@@ -684,7 +709,11 @@ def run_render(args: argparse.Namespace) -> dict[int, dict[str, float]]:
                 env.render()
             return 20
 
-        out[n] = compare({"render": render, "step_render": step_render}, args.seconds, args.repeat)
+        alts = {
+            "render": timed(render, args.seconds),
+            "step_render": timed(step_render, args.seconds),
+        }
+        out[n] = compare(alts, args.repeat)
     rows = [[str(n), fmt_rate(r["render"]), fmt_rate(r["step_render"])] for n, r in out.items()]
     print(table(["n", "ParallelEnv.render()", "step + render"], rows))
     cmd = [sys.executable, str(ROOT / "benchmarks" / "bench_render.py")]
@@ -714,13 +743,18 @@ def print_targets(res: dict[str, Any]) -> None:
         verdict = "met" if met else f"missed: {by:.2f} of the goal"
         rows.append([name, text, f"{value:.3g}", verdict])
 
-    rust = res.get("rust", {}).get("batch", {})
+    grid = res.get("grid", {})
     for e in (1, 64, 1024):
-        v = rust.get((e, 6, 1))
+        v = grid.get((e, 6), {}).get("rust_1")
         add(f"Rust 1 thread, {e} x 6 >= 10M agent-steps/s", v and v / 1e6, 10, "M agent-steps/s")
-    py = res.get("python", {})
-    for label, key, th in (("1 thread", "dt_1", 1), ("all threads", "dt_all", 0)):
-        r, p = rust.get((1024, 6, th)), py.get((1024, 6), {}).get(key)
+    g = grid.get((1024, 6), {})
+    for label, rust_key, py_key in (
+        ("dt, 1 thread", "rust_1", "dt_1"),
+        ("dt, all threads", "rust_all", "dt_all"),
+        ("0.25 vs x25, 1 thread", "rust25_1", "025_1"),
+        ("0.25 vs x25, all threads", "rust25_all", "025_all"),
+    ):
+        r, p = g.get(rust_key), g.get(py_key)
         add(
             f"Rust / BatchEnv at 1024 x 6 ({label}) <= 2",
             r / p if r and p else None,
@@ -738,9 +772,9 @@ def print_targets(res: dict[str, Any]) -> None:
         "ratio",
     )
     for (e, n), goal in (((1, 6), 100), ((1024, 6), 5)):
-        numpy_rate = py.get((e, n), {}).get("numpy")
-        for th, label in ((1, "1 thread"), (0, "all threads")):
-            r = rust.get((e, n, th))
+        numpy_rate = grid.get((e, n), {}).get("numpy")
+        for key, label in (("rust_1", "1 thread"), ("rust_all", "all threads")):
+            r = grid.get((e, n), {}).get(key)
             add(
                 f"Rust ({label}) / NumPy at {e} x {n} >= {goal}",
                 r / numpy_rate if r and numpy_rate else None,
@@ -756,14 +790,15 @@ def print_targets(res: dict[str, Any]) -> None:
         "ratio",
         higher=False,
     )
-    sb3 = res.get("sb3")
-    add(
-        "env share of SB3 PPO wall-clock < 10%",
-        sb3 and 100 * sb3["share"],
-        10,
-        "%",
-        higher=False,
-    )
+    for threads, label in ((0, "torch, engine on all cores"), (1, "torch, engine 1 thread each")):
+        sb3 = res.get("sb3", {}).get(threads)
+        add(
+            f"env share of SB3 PPO wall-clock < 10% ({label})",
+            sb3 and 100 * sb3["share"],
+            10,
+            "%",
+            higher=False,
+        )
     render = res.get("render", {}).get(6, {}).get("render")
     add("rgb_array n = 6 >= 1000 frames/s", render, 1000, "frames/s")
     print(table(["target", "unit", "measured", "verdict"], rows))
@@ -788,7 +823,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path, help="also write every figure to this JSON file")
     args = parser.parse_args()
     args.seconds = args.seconds or (0.1 if args.quick else 0.5)
-    args.repeat = args.repeat or (1 if args.quick else 3)
+    args.repeat = args.repeat or (1 if args.quick else 5)
     only = set(args.only.split(",")) if args.only else set(SECTIONS)
     unknown = only - set(SECTIONS)
     if unknown:
@@ -807,15 +842,16 @@ def main() -> None:
     print(f"timing: best of {args.repeat} runs of >= {args.seconds} s each")
 
     res: dict[str, Any] = {"machine": info}
+    if "rust" in only or "grid" in only:
+        section("Building the Rust bench binary")
+        exe = build_rust()
+    if "grid" in only:
+        res["grid"] = run_grid(args, exe)
+        print_grid(res["grid"])
     if "rust" in only:
-        section("Building and running the Rust bench binary")
-        res["rust"] = run_rust(args)
+        res["rust"] = run_rust(args, exe)
         print_rust(res["rust"])
         res["swarm"] = print_swarm(res["rust"], args.plot)
-    if "python" in only:
-        res["python"] = run_python(args)
-    if "rust" in only or "python" in only:
-        print_grid(res.get("rust"), res.get("python", {}))
     if "parallel" in only:
         res["parallel"] = run_parallel(args)
     if "sb3" in only:

@@ -1,23 +1,31 @@
 //! Benchmarks of the batched step and of the nearest-colliding-pursuer query.
 //!
-//! Two modes share this binary:
+//! Three modes share this binary:
 //!
 //! - `cargo bench -p encircle-core --bench step` runs the criterion benchmarks: the batched step
 //!   (`batched_step/E{E}xn{n}_threads{t}`, throughput in agent-steps) and the
 //!   nearest-colliding query (`nearest_colliding/{brute,grid}/n{n}`, throughput in pursuers
 //!   queried, grid rebuild included).
 //! - `cargo bench -p encircle-core --bench step -- --agent-steps [--seconds S] [--repeat R]
-//!   [--quick]` prints agent-steps/s directly, one JSON object per line, which
-//!   `benchmarks/run.py` parses: the (E, n) grid at one thread and all threads, a
-//!   decomposition of one step (the bare law + arc against the full step with its metrics),
-//!   the nearest-colliding query brute force against grid, the full step brute force against
-//!   grid for small n (where [`SearchMethod::Auto`] should switch), and the one-environment
-//!   swarm scaling (n up to 4000) under each search method. `--only batch,swarm` runs a subset.
+//!   [--quick] [--only SECTIONS]` prints rates directly, one JSON object per line:
+//!   - `batch`: agent-steps/s of `BatchSim::step(None, substeps)` for (E, n) in {(1, 6),
+//!     (64, 6), (1024, 6), (256, 20)}, one thread and all threads, 1 and 25 physics steps per
+//!     call;
+//!   - `kernel`: the bare law + arc (geometry, Algorithm 1, law, exact arc) against the full
+//!     step with its metrics and closest-approach pass;
+//!   - `query`: the nearest-colliding query, brute force against grid;
+//!   - `crossover`: the full step, brute force against grid, for small n (where
+//!     `SearchMethod::Auto` should switch);
+//!   - `swarm`: one environment of n = 10 ... 4000 under each search method.
+//! - `... -- --batch E N THREADS SUBSTEPS [--seconds S] [--repeat R]` prints one `batch`
+//!   figure, so that `benchmarks/run.py` can interleave it with its Python measurements; and
+//!   `... -- --spin E N SECONDS` just steps, for profilers.
 //!
 //! Every figure is the best of `R` timed runs of at least `S` seconds each (the least disturbed
-//! by other load on a shared machine). Episodes are `random-annulus` (pursuers 200-700 m from
-//! the target) under the analytic law at dt = 0.01 s; environments are reset every 12000 steps
-//! (the scenario's 120 s), resets included in the time.
+//! by other load on a shared machine), and the alternatives of one comparison are timed in
+//! alternation. Episodes are `random-annulus` (pursuers 200-700 m from the target) under the
+//! analytic law at dt = 0.01 s, reset every 12000 physics steps (the scenario's 120 s), resets
+//! included in the time; swarms are reset every 100 steps so that they keep their density.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -158,7 +166,7 @@ impl Options {
                 .map(|v| v.parse::<f64>().expect("a number after the flag"))
         };
         Self {
-            seconds: value("--seconds").unwrap_or(if quick { 0.15 } else { 0.6 }),
+            seconds: value("--seconds").unwrap_or(if quick { 0.15 } else { 0.5 }),
             repeat: value("--repeat").map_or(if quick { 1 } else { 3 }, |r| r as usize),
             quick,
             only: args
@@ -174,45 +182,58 @@ impl Options {
     }
 }
 
-/// Best rate (units per second) over `repeat` runs; each run calls `chunk` (which returns the
-/// units it did) until `seconds` have passed.
-fn best_rate(seconds: f64, repeat: usize, mut chunk: impl FnMut() -> u64) -> f64 {
-    chunk(); // warm-up: caches, pool threads, branch predictors
+/// Work that is timed: each call does some and returns how many units (agent-steps, queries).
+type Chunk<'a> = Box<dyn FnMut() -> u64 + 'a>;
+
+/// Best rate (units/s) of each alternative over `repeat` timed runs of at least `seconds`;
+/// the runs alternate between the alternatives, so that a burst of load on the shared machine
+/// hits all of them alike and their ratios stay meaningful.
+fn alternate(seconds: f64, repeat: usize, chunks: &mut [Chunk<'_>]) -> Vec<f64> {
+    for chunk in chunks.iter_mut() {
+        chunk(); // warm-up: caches, pool threads, branch predictors
+    }
     let budget = Duration::from_secs_f64(seconds);
-    let mut best = 0.0f64;
+    let mut best = vec![0.0f64; chunks.len()];
     for _ in 0..repeat.max(1) {
-        let start = Instant::now();
-        let mut units = 0u64;
-        while start.elapsed() < budget {
-            units += chunk();
+        for (chunk, best) in chunks.iter_mut().zip(&mut best) {
+            let start = Instant::now();
+            let mut units = 0u64;
+            while start.elapsed() < budget {
+                units += chunk();
+            }
+            *best = best.max(units as f64 / start.elapsed().as_secs_f64());
         }
-        best = best.max(units as f64 / start.elapsed().as_secs_f64());
     }
     best
 }
 
-/// Agent-steps/s of `BatchSim::step(None, 1)` over E x n.
-fn batch_rate(envs: usize, n: usize, threads: usize, opt: &Options) -> f64 {
-    search_rate(envs, n, threads, SearchMethod::Auto, opt)
-}
-
-/// [`batch_rate`] with a given neighbour search.
-fn search_rate(envs: usize, n: usize, threads: usize, search: SearchMethod, opt: &Options) -> f64 {
-    let scenario = annulus(n);
+/// `BatchSim::step(None, substeps)` calls on E x n, episodes reset every `window` physics
+/// steps (resets timed too); counts agent-physics-steps.
+fn episodes<'a>(
+    scenario: Scenario,
+    envs: usize,
+    threads: usize,
+    search: SearchMethod,
+    substeps: usize,
+    window: u64,
+) -> Chunk<'a> {
+    let n = scenario.num_pursuers();
     let mut sim = batch(&scenario, envs, threads, search);
     // About 20k agent-steps per chunk, so the clock is read rarely.
-    let steps_per_chunk = (20_000 / (envs * n)).max(1) as u64;
+    let calls = (20_000 / (envs * n * substeps)).max(1) as u64;
     let mut since_reset = 0u64;
-    best_rate(opt.seconds, opt.repeat, || {
-        for _ in 0..steps_per_chunk {
-            sim.step(None, 1).unwrap();
+    Box::new(move || {
+        let mut done = 0;
+        for _ in 0..calls {
+            if since_reset >= window {
+                reset_all(&mut sim, &scenario);
+                since_reset = 0;
+            }
+            sim.step(None, substeps).unwrap();
+            since_reset += substeps as u64;
+            done += substeps as u64;
         }
-        since_reset += steps_per_chunk;
-        if since_reset >= EPISODE_STEPS {
-            reset_all(&mut sim, &scenario);
-            since_reset = 0;
-        }
-        steps_per_chunk * (envs * n) as u64
+        done * (envs * n) as u64
     })
 }
 
@@ -273,37 +294,37 @@ impl Kernel {
     }
 }
 
-/// Agent-steps/s of [`Kernel::step`] for one environment of n pursuers.
-fn kernel_rate(n: usize, opt: &Options) -> f64 {
+/// [`Kernel::step`] on one environment of n pursuers, a new episode every 12000 steps.
+fn kernel<'a>(n: usize) -> Chunk<'a> {
     let scenario = annulus(n);
     let law = law_for(GuidanceParams::default()).unwrap();
     let mut seed = 0;
     let mut kernel = Kernel::new(&scenario, seed);
-    let steps_per_chunk = (20_000 / n).max(1) as u64;
+    let steps = (20_000 / n).max(1) as u64;
     let mut since_reset = 0u64;
-    best_rate(opt.seconds, opt.repeat, || {
-        for _ in 0..steps_per_chunk {
+    Box::new(move || {
+        for _ in 0..steps {
             kernel.step(&*law, 0.01);
         }
-        since_reset += steps_per_chunk;
+        since_reset += steps;
         if since_reset >= EPISODE_STEPS {
             seed += 1;
             kernel = Kernel::new(&scenario, seed);
             since_reset = 0;
         }
-        steps_per_chunk * n as u64
+        steps * n as u64
     })
 }
 
-/// Pursuers queried per second by `rebuild` + `nearest_colliding` on the first state of a
-/// `random-annulus` episode of n pursuers.
-fn query_rate(n: usize, method: SearchMethod, opt: &Options) -> f64 {
+/// `rebuild` + `nearest_colliding` on the first state of a `random-annulus` episode of n
+/// pursuers; counts pursuers queried.
+fn query<'a>(n: usize, method: SearchMethod) -> Chunk<'a> {
     let (x, y, active, rel) = query_setup(&annulus(n));
     let r_s = GuidanceParams::default().sensing_range;
     let mut search = NeighbourSearch::new(method, n);
     let mut out = vec![None; n];
     let reps = (20_000 / n).max(1) as u64;
-    best_rate(opt.seconds, opt.repeat, || {
+    Box::new(move || {
         for _ in 0..reps {
             let pos = Positions {
                 x: &x,
@@ -318,107 +339,126 @@ fn query_rate(n: usize, method: SearchMethod, opt: &Options) -> f64 {
     })
 }
 
-/// Agent-steps/s of one environment of n pursuers over the first `window` steps of episodes
-/// (the swarm keeps its initial density), steps timed and resets not, until `seconds` pass.
-fn swarm_rate(scenario: &Scenario, search: SearchMethod, window: u64, seconds: f64) -> f64 {
-    let n = scenario.num_pursuers();
-    let mut sim = batch(scenario, 1, 1, search);
-    sim.step(None, 1).unwrap(); // warm-up
-    let (mut busy, mut steps) = (Duration::ZERO, 0u64);
-    'outer: loop {
-        reset_all(&mut sim, scenario);
-        for _ in 0..window {
-            let start = Instant::now();
-            sim.step(None, 1).unwrap();
-            busy += start.elapsed();
-            steps += 1;
-            if busy.as_secs_f64() >= seconds && steps >= 3 {
-                break 'outer;
-            }
-        }
-    }
-    (steps * n as u64) as f64 / busy.as_secs_f64()
+fn print_batch(envs: usize, n: usize, threads: usize, substeps: usize, rate: f64) {
+    println!(
+        "{{\"kind\": \"batch\", \"envs\": {envs}, \"n\": {n}, \"threads\": {threads}, \
+         \"substeps\": {substeps}, \"agent_steps_per_s\": {rate:.1}}}"
+    );
 }
 
 fn agent_steps(opt: &Options) {
+    let (secs, rep) = (opt.seconds, opt.repeat);
     println!(
-        "{{\"kind\": \"config\", \"seconds\": {}, \"repeat\": {}, \"threads_all\": {}}}",
-        opt.seconds,
-        opt.repeat,
+        "{{\"kind\": \"config\", \"seconds\": {secs}, \"repeat\": {rep}, \"threads_all\": {}}}",
         rayon::current_num_threads()
     );
-    for &(envs, n) in &[(1usize, 6usize), (64, 6), (1024, 6), (256, 20)] {
-        if !opt.runs("batch") {
-            break;
+    if opt.runs("batch") {
+        for &(envs, n) in &[(1usize, 6usize), (64, 6), (1024, 6), (256, 20)] {
+            let configs = [(1usize, 1usize), (0, 1), (1, 25), (0, 25)];
+            let mut chunks: Vec<Chunk> = configs
+                .iter()
+                .map(|&(t, sub)| {
+                    episodes(annulus(n), envs, t, SearchMethod::Auto, sub, EPISODE_STEPS)
+                })
+                .collect();
+            let rates = alternate(secs, rep, &mut chunks);
+            for (&(t, sub), rate) in configs.iter().zip(rates) {
+                print_batch(envs, n, t, sub, rate);
+            }
         }
-        for threads in [1usize, 0] {
-            let rate = batch_rate(envs, n, threads, opt);
+    }
+    if opt.runs("kernel") {
+        for n in [6usize, 20] {
+            let full = episodes(annulus(n), 1, 1, SearchMethod::Auto, 1, EPISODE_STEPS);
+            let rates = alternate(secs, rep, &mut [kernel(n), full]);
             println!(
-                "{{\"kind\": \"batch\", \"envs\": {envs}, \"n\": {n}, \"threads\": {threads}, \
-                 \"agent_steps_per_s\": {rate:.1}}}"
+                "{{\"kind\": \"kernel\", \"n\": {n}, \"kernel_agent_steps_per_s\": {:.1}, \
+                 \"step_agent_steps_per_s\": {:.1}}}",
+                rates[0], rates[1]
             );
         }
     }
-    for n in [6usize, 20] {
-        if !opt.runs("kernel") {
-            break;
-        }
-        let kernel = kernel_rate(n, opt);
-        let full = batch_rate(1, n, 1, opt);
-        println!(
-            "{{\"kind\": \"kernel\", \"n\": {n}, \"kernel_agent_steps_per_s\": {kernel:.1}, \
-             \"step_agent_steps_per_s\": {full:.1}}}"
-        );
-    }
-    for &n in &[6usize, 20, 100, 1000, 4000] {
-        if !opt.runs("query") {
-            break;
-        }
-        for method in [SearchMethod::BruteForce, SearchMethod::Grid] {
-            let rate = query_rate(n, method, opt);
-            println!(
-                "{{\"kind\": \"query\", \"n\": {n}, \"search\": \"{}\", \
-                 \"queries_per_s\": {rate:.1}}}",
-                search_name(method)
-            );
+    if opt.runs("query") {
+        for &n in &[6usize, 20, 100, 1000, 4000] {
+            let methods = [SearchMethod::BruteForce, SearchMethod::Grid];
+            let mut chunks: Vec<Chunk> = methods.iter().map(|&m| query(n, m)).collect();
+            for (m, rate) in methods.iter().zip(alternate(secs, rep, &mut chunks)) {
+                println!(
+                    "{{\"kind\": \"query\", \"n\": {n}, \"search\": \"{}\", \
+                     \"queries_per_s\": {rate:.1}}}",
+                    search_name(*m)
+                );
+            }
         }
     }
     // Where the grid starts to pay: whole episodes of one environment, brute force vs grid.
-    for &n in &[6usize, 8, 12, 16, 24, 32, 48] {
-        if !opt.runs("crossover") {
-            break;
-        }
-        let brute = search_rate(1, n, 1, SearchMethod::BruteForce, opt);
-        let grid = search_rate(1, n, 1, SearchMethod::Grid, opt);
-        println!(
-            "{{\"kind\": \"crossover\", \"n\": {n}, \"brute_agent_steps_per_s\": {brute:.1}, \
-             \"grid_agent_steps_per_s\": {grid:.1}}}"
-        );
-    }
-    let (window, seconds) = if opt.quick { (20, 0.1) } else { (100, 0.5) };
-    let sizes: &[usize] = &[10, 30, 100, 300, 1000, 2000, 4000];
-    for &n in sizes {
-        if !opt.runs("swarm") {
-            break;
-        }
-        for search in [
-            SearchMethod::Auto,
-            SearchMethod::Grid,
-            SearchMethod::BruteForce,
-        ] {
-            let rate = swarm_rate(&annulus(n), search, window, seconds);
+    if opt.runs("crossover") {
+        for &n in &[6usize, 8, 12, 16, 24, 32, 48] {
+            let mut chunks: Vec<Chunk> = [SearchMethod::BruteForce, SearchMethod::Grid]
+                .iter()
+                .map(|&m| episodes(annulus(n), 1, 1, m, 1, EPISODE_STEPS))
+                .collect();
+            let rates = alternate(secs, rep, &mut chunks);
             println!(
-                "{{\"kind\": \"swarm\", \"layout\": \"annulus\", \"n\": {n}, \"search\": \"{}\", \
-                 \"agent_steps_per_s\": {rate:.1}}}",
-                search_name(search)
+                "{{\"kind\": \"crossover\", \"n\": {n}, \"brute_agent_steps_per_s\": {:.1}, \
+                 \"grid_agent_steps_per_s\": {:.1}}}",
+                rates[0], rates[1]
             );
         }
-        let rate = swarm_rate(&constant_density(n), SearchMethod::Auto, window, seconds);
-        println!(
-            "{{\"kind\": \"swarm\", \"layout\": \"constant-density\", \"n\": {n}, \
-             \"search\": \"auto\", \"agent_steps_per_s\": {rate:.1}}}"
-        );
     }
+    // Swarms: the first second (100 steps) of episodes, so each keeps its initial density.
+    if opt.runs("swarm") {
+        let (window, secs) = if opt.quick { (20, 0.1) } else { (100, secs) };
+        let rep = if opt.quick { 1 } else { rep.min(2) };
+        for &n in &[10usize, 30, 100, 300, 1000, 2000, 4000] {
+            let variants = [
+                ("annulus", SearchMethod::Auto),
+                ("annulus", SearchMethod::Grid),
+                ("annulus", SearchMethod::BruteForce),
+                ("constant-density", SearchMethod::Auto),
+            ];
+            let mut chunks: Vec<Chunk> = variants
+                .iter()
+                .map(|&(layout, m)| {
+                    let s = match layout {
+                        "annulus" => annulus(n),
+                        _ => constant_density(n),
+                    };
+                    episodes(s, 1, 1, m, 1, window)
+                })
+                .collect();
+            let rates = alternate(secs, rep, &mut chunks);
+            for (&(layout, m), rate) in variants.iter().zip(rates) {
+                println!(
+                    "{{\"kind\": \"swarm\", \"layout\": \"{layout}\", \"n\": {n}, \
+                     \"search\": \"{}\", \"agent_steps_per_s\": {rate:.1}}}",
+                    search_name(m)
+                );
+            }
+        }
+    }
+}
+
+/// `--batch E N THREADS SUBSTEPS`: one timed figure of the (E, n) batch (best of `--repeat`
+/// runs of `--seconds`), for `benchmarks/run.py` to interleave with its Python measurements.
+fn one_batch(args: &[String], opt: &Options) {
+    let k = args.iter().position(|a| a == "--batch").unwrap();
+    let num = |o: usize| {
+        args.get(k + o)
+            .and_then(|v| v.parse::<usize>().ok())
+            .expect("--batch E N THREADS SUBSTEPS")
+    };
+    let (envs, n, threads, substeps) = (num(1), num(2), num(3), num(4));
+    let chunk = episodes(
+        annulus(n),
+        envs,
+        threads,
+        SearchMethod::Auto,
+        substeps,
+        EPISODE_STEPS,
+    );
+    let rate = alternate(opt.seconds, opt.repeat, &mut [chunk])[0];
+    print_batch(envs, n, threads, substeps, rate);
 }
 
 /// `--spin E N SECONDS [WINDOW [SKIP]]`: steps one batch (one thread) for a while and prints
@@ -465,6 +505,10 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.iter().any(|a| a == "--spin") {
         spin(&args);
+        return;
+    }
+    if args.iter().any(|a| a == "--batch") {
+        one_batch(&args, &Options::parse(&args));
         return;
     }
     if args.iter().any(|a| a == "--agent-steps") {
