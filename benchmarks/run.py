@@ -329,6 +329,11 @@ def print_swarm(rust: dict[str, Any], plot: Path | None) -> dict[int, dict[str, 
             if pts:
                 xs, ys = zip(*pts, strict=True)
                 ax.plot(xs, ys, style, label=label)
+        base_ns = series.get(10, {}).get("auto")
+        if base_ns:
+            ax.axhline(
+                2 * base_ns, color="0.5", lw=0.8, ls="--", label="target: 2 x auto at n = 10"
+            )
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("pursuers n (one environment)")
@@ -844,7 +849,11 @@ def main() -> None:
     res: dict[str, Any] = {"machine": info}
     if "rust" in only or "grid" in only:
         section("Building the Rust bench binary")
-        exe = build_rust()
+        try:
+            exe = build_rust()
+        except (OSError, RuntimeError) as err:
+            print(f"skipping the rust and grid sections: {err}")
+            only -= {"rust", "grid"}
     if "grid" in only:
         res["grid"] = run_grid(args, exe)
         print_grid(res["grid"])

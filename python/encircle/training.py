@@ -148,6 +148,11 @@ def main(control: str, argv: list[str] | None = None) -> Path:
     parser.add_argument("--proximity-weight", type=float, default=0.0, help="near-miss penalty")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
+    import torch
+
+    # On 2 cores, torch and the engine each on one thread train 1.4-1.8x faster than both
+    # competing for both (BENCHMARKS.md).
+    torch.set_num_threads(1)
     path = train(
         control=control,
         timesteps=args.timesteps,
