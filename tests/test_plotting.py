@@ -106,7 +106,7 @@ def test_overview_has_six_axes_and_writes_png(tmp_path):
 def test_overview_titles_the_clockwise_orders():
     fig = plotting.plot_overview(make_traj(), collision_radius=5.0)
     # Evenly spaced, all turning together: the order never changes.
-    assert "start P2-P1-P6-P5-P4-P3, end P2-P1-P6-P5-P4-P3" in fig.axes[0].get_title()
+    assert "start P2-P1-P6-P5-P4-P3\nclockwise end P2-P1-P6-P5-P4-P3" in fig.axes[0].get_title()
 
 
 def test_overview_colours_each_pursuer_alike_in_every_panel():

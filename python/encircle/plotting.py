@@ -133,11 +133,11 @@ def plot_overview(
 
     _draw_trajectories(ax_traj, run, colours)
     heading = "(a) Trajectories"
-    if n <= 10:
-        # Longer orders do not fit on one line above the panel.
+    if n <= 12:
+        # One line per order; longer orders do not fit above the panel.
         heading += (
-            f"\nclockwise: start {format_order(clockwise_order(run, 0))},"
-            f" end {format_order(clockwise_order(run, -1))}"
+            f"\nclockwise start {format_order(clockwise_order(run, 0))}"
+            f"\nclockwise end {format_order(clockwise_order(run, -1))}"
         )
     ax_traj.set_title(heading)
 
