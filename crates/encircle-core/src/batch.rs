@@ -142,6 +142,9 @@ pub struct World {
     prev_x: Vec<f64>,
     prev_y: Vec<f64>,
     search: NeighbourSearch,
+    /// Whether `rel`, `nearest` and `search` describe the current positions (set by
+    /// `evaluate`, so that the next step does not sense the same state again).
+    sensed: bool,
     metrics: Vec<AgentMetrics>,
     time: f64,
     steps: u64,
@@ -176,6 +179,7 @@ impl World {
             prev_x: vec![0.0; n],
             prev_y: vec![0.0; n],
             search: NeighbourSearch::new(search, n),
+            sensed: false,
             metrics: vec![AgentMetrics::default(); n],
             time: 0.0,
             steps: 0,
@@ -196,6 +200,7 @@ impl World {
         self.nearest.fill(None);
         self.step_min_distance.fill(f64::INFINITY);
         self.metrics.fill(AgentMetrics::default());
+        self.sensed = false;
         self.time = 0.0;
         self.steps = 0;
     }
@@ -245,6 +250,7 @@ impl World {
     /// The law at the current state, without moving: fills `law_accel`, `sliding`, `nearest`.
     fn evaluate(&mut self, law: &dyn GuidanceLaw, collision_radius: f64) {
         self.sense(law.params(), collision_radius);
+        self.sensed = true;
         for i in 0..self.x.len() {
             let cmd = if self.active[i] {
                 let nearest_rel = self.nearest[i].map(|j| self.rel[j as usize]);
@@ -259,7 +265,10 @@ impl World {
     fn physics_step(&mut self, law: &dyn GuidanceLaw, set: StepSettings<'_>, actions: &[f64]) {
         let p = law.params();
         let n = self.x.len();
-        self.sense(p, set.collision_radius);
+        if !self.sensed {
+            self.sense(p, set.collision_radius);
+        }
+        self.sensed = false;
         let t_start = self.time;
         let orbit = p.orbit_accel();
         for i in 0..n {
@@ -345,6 +354,7 @@ impl World {
     /// The smallest distance between two active pursuers now [m] (see
     /// [`AgentMetrics::min_distance`] for when it is exact), and `INFINITY` if none is in reach.
     pub fn min_pair_distance(&mut self, cell: f64) -> f64 {
+        self.sensed = false;
         self.search.rebuild(
             Positions {
                 x: &self.x,
@@ -573,6 +583,7 @@ impl BatchSim {
             ));
         }
         self.worlds[e].active[i] = false;
+        self.worlds[e].sensed = false;
         Ok(())
     }
 

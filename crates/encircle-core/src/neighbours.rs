@@ -29,8 +29,9 @@ pub enum SearchMethod {
 }
 
 /// Above this many pursuers [`SearchMethod::Auto`] uses the grid. Below it the brute-force
-/// scan's few dozen pair tests are cheaper than filling the grid.
-pub const GRID_THRESHOLD: usize = 32;
+/// scan's pair tests are cheaper than filling the grid (measured in `BENCHMARKS.md`: the whole
+/// step is 1.2-2.1x faster on the grid from about 12-16 pursuers up).
+pub const GRID_THRESHOLD: usize = 16;
 
 /// The colliding-neighbour test of Algorithm 1, line 5. Returns `(d_ij, psi_ij)` when P_j
 /// belongs to N_i.
