@@ -107,38 +107,54 @@ fn criterion_step(c: &mut Criterion) {
 }
 
 /// The pursuers of `scenario`'s first episode with their geometry, ready for the query.
-fn query_setup(scenario: &Scenario) -> (Vec<f64>, Vec<f64>, Vec<bool>, Vec<Relative>) {
-    let states = scenario.initial_states(0);
-    let (x, y): (Vec<f64>, Vec<f64>) = states.iter().map(|s| (s.x, s.y)).unzip();
-    let rel = states
-        .iter()
-        .map(|s| Relative::new(s, &scenario.target))
-        .collect();
-    (x, y, vec![true; states.len()], rel)
+/// The first state of a scenario, laid out as Algorithm 1 reads it.
+struct QueryInput {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    active: Vec<bool>,
+    rel: Vec<Relative>,
+}
+
+impl QueryInput {
+    fn new(scenario: &Scenario) -> Self {
+        let states = scenario.initial_states(0);
+        let (x, y): (Vec<f64>, Vec<f64>) = states.iter().map(|s| (s.x, s.y)).unzip();
+        let rel = states
+            .iter()
+            .map(|s| Relative::new(s, &scenario.target))
+            .collect();
+        Self {
+            x,
+            y,
+            active: vec![true; states.len()],
+            rel,
+        }
+    }
+
+    /// One query as the engine runs it: grid rebuild, then every pursuer's C_i.
+    fn run(&self, search: &mut NeighbourSearch, r_s: f64, out: &mut [Option<u32>]) {
+        let pos = Positions {
+            x: &self.x,
+            y: &self.y,
+            active: &self.active,
+        };
+        search.rebuild(pos, r_s);
+        search.nearest_colliding(pos, &self.rel, r_s, out);
+        black_box(&*out);
+    }
 }
 
 fn criterion_nearest(c: &mut Criterion) {
     let mut group = c.benchmark_group("nearest_colliding");
     let r_s = GuidanceParams::default().sensing_range;
     for &n in &[6usize, 20, 100, 1000, 4000] {
-        let (x, y, active, rel) = query_setup(&annulus(n));
+        let input = QueryInput::new(&annulus(n));
         let mut out = vec![None; n];
         group.throughput(Throughput::Elements(n as u64));
         for method in [SearchMethod::BruteForce, SearchMethod::Grid] {
             let mut search = NeighbourSearch::new(method, n);
             let id = BenchmarkId::new(search_name(method), format!("n{n}"));
-            group.bench_function(id, |b| {
-                b.iter(|| {
-                    let pos = Positions {
-                        x: &x,
-                        y: &y,
-                        active: &active,
-                    };
-                    search.rebuild(pos, r_s);
-                    search.nearest_colliding(pos, &rel, r_s, &mut out);
-                    black_box(&out);
-                })
-            });
+            group.bench_function(id, |b| b.iter(|| input.run(&mut search, r_s, &mut out)));
         }
     }
     group.finish();
@@ -319,21 +335,14 @@ fn kernel<'a>(n: usize) -> Chunk<'a> {
 /// `rebuild` + `nearest_colliding` on the first state of a `random-annulus` episode of n
 /// pursuers; counts pursuers queried.
 fn query<'a>(n: usize, method: SearchMethod) -> Chunk<'a> {
-    let (x, y, active, rel) = query_setup(&annulus(n));
+    let input = QueryInput::new(&annulus(n));
     let r_s = GuidanceParams::default().sensing_range;
     let mut search = NeighbourSearch::new(method, n);
     let mut out = vec![None; n];
     let reps = (20_000 / n).max(1) as u64;
     Box::new(move || {
         for _ in 0..reps {
-            let pos = Positions {
-                x: &x,
-                y: &y,
-                active: &active,
-            };
-            search.rebuild(pos, r_s);
-            search.nearest_colliding(pos, &rel, r_s, &mut out);
-            black_box(&out);
+            input.run(&mut search, r_s, &mut out);
         }
         reps * n as u64
     })

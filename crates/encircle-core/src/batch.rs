@@ -648,7 +648,7 @@ impl BatchSim {
     }
 
     /// The smallest pairwise distance in environment `e` now [m]; see [`World::min_pair_distance`].
-    pub fn world_mut_min_distance(&mut self, e: usize, cell: f64) -> f64 {
+    pub fn min_pair_distance(&mut self, e: usize, cell: f64) -> f64 {
         self.worlds[e].min_pair_distance(cell)
     }
 

@@ -52,8 +52,7 @@ pub fn env_rng(seed: u64, env_index: u64) -> ChaCha8Rng {
 }
 
 /// One pursuer's initial condition.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(untagged, deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum InitialPursuer {
     /// Relative to the target.
     Polar {
@@ -195,8 +194,7 @@ impl Default for RandomAnnulus {
 }
 
 /// Where the pursuers start.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Layout {
     /// A fixed list.
     Pursuers(Vec<InitialPursuer>),
@@ -205,7 +203,7 @@ pub enum Layout {
 }
 
 /// A scenario: everything needed to start a run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
     /// Short name.
     pub name: String,

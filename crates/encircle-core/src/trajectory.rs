@@ -125,7 +125,7 @@ pub fn simulate(
             traj.range_error.push(rel.range_error(params.radius));
             traj.los_angle.push(rel.los);
         }
-        traj.min_distance.push(sim.world_mut_min_distance(0, cell));
+        traj.min_distance.push(sim.min_pair_distance(0, cell));
     };
     record_sample(&mut sim, &mut traj);
     for _ in 0..steps {

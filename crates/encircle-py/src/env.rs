@@ -38,6 +38,7 @@ pub struct PyEnvBatch {
     buffers: Buffers,
     scenario: PyScenario,
     control_names: Vec<&'static str>,
+    actions: Vec<f64>,
 }
 
 fn parse_control(control: &Bound<'_, PyAny>, n: usize) -> PyEncircleResult<Vec<ControlMode>> {
@@ -235,6 +236,7 @@ impl PyEnvBatch {
             buffers,
             scenario: PyScenario(scenario),
             control_names: control.into_iter().map(control_name).collect(),
+            actions: Vec::with_capacity(num_envs * n),
         })
     }
 
@@ -299,8 +301,8 @@ impl PyEnvBatch {
     #[pyo3(signature = (actions=None))]
     fn step(&mut self, py: Python<'_>, actions: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
         let (envs, n) = (self.inner.sim().num_envs(), self.inner.sim().num_pursuers());
-        let flat: Option<Vec<f64>> = match actions {
-            None => None,
+        let given = match actions {
+            None => false,
             Some(a) => {
                 let array = a
                     .extract::<numpy::PyArrayLikeDyn<'_, f64, numpy::AllowTypeChange>>()
@@ -319,11 +321,14 @@ impl PyEnvBatch {
                     })
                     .into());
                 }
-                Some(array.as_array().iter().copied().collect())
+                // A persistent buffer: the step allocates nothing.
+                self.actions.clear();
+                self.actions.extend(array.as_array().iter().copied());
+                true
             }
         };
-        let inner = &mut self.inner;
-        detached(py, move || inner.step(flat.as_deref()))?;
+        let (inner, buffer) = (&mut self.inner, &self.actions);
+        detached(py, move || inner.step(given.then_some(&buffer[..])))?;
         self.buffers.fill(py, &self.inner)
     }
 
