@@ -50,6 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import numpy_baseline as nb  # noqa: E402 - lives next to this script
+from cargo_bench import build_bench  # noqa: E402
 
 DT = 0.01
 GRID = [(1, 6), (64, 6), (1024, 6), (256, 20)]
@@ -176,25 +177,6 @@ def machine() -> dict[str, Any]:
 # ------------------------------------------------------------------------------------------------
 # Pure Rust
 # ------------------------------------------------------------------------------------------------
-
-
-def build_rust() -> Path:
-    """Builds the bench binary (``cargo bench --no-run``) and returns its path."""
-    cmd = ["cargo", "bench", "-p", "encircle-core", "--bench", "step", "--no-run"]
-    print("$", shlex.join(cmd), flush=True)
-    start = time.perf_counter()
-    proc = subprocess.run([*cmd, "--message-format=json"], cwd=ROOT, capture_output=True, text=True)
-    if proc.returncode != 0:
-        print(proc.stderr[-3000:])
-        raise RuntimeError(f"{shlex.join(cmd)} failed with status {proc.returncode}")
-    for line in proc.stdout.splitlines():
-        msg = json.loads(line)
-        if msg.get("reason") == "compiler-artifact" and msg["target"]["name"] == "step":
-            exe = msg.get("executable")
-            if exe:
-                print(f"(built in {time.perf_counter() - start:.0f} s: {exe})")
-                return Path(exe)
-    raise RuntimeError("cargo built no `step` bench executable")
 
 
 def rust_lines(exe: Path, flags: list[str]) -> list[dict[str, Any]]:
@@ -850,7 +832,7 @@ def main() -> None:
     if "rust" in only or "grid" in only:
         section("Building the Rust bench binary")
         try:
-            exe = build_rust()
+            exe = build_bench("step")
         except (OSError, RuntimeError) as err:
             print(f"skipping the rust and grid sections: {err}")
             only -= {"rust", "grid"}
