@@ -14,8 +14,9 @@ Sections (``--only`` takes a comma-separated subset):
   (``benchmarks/numpy_baseline.py``), all timed in alternation;
 - ``rust``: the rest of the bench binary's ``--agent-steps`` mode: the bare law + arc against the
   full step, the nearest-colliding query (brute force against grid), the brute/grid crossover
-  for small n, and the swarm scaling (one environment, n = 10 ... 4000, each search method),
-  with its plot (``benchmarks/swarm_scaling.png``);
+  for small n, the swarm scaling (one environment, n = 10 ... 4000, each search method),
+  with its plot (``benchmarks/swarm_scaling.png``), and one environment of 1000, 10,000 and
+  100,000 pursuers at constant density (time per step, memory);
 - ``parallel``: env-steps/s of the PettingZoo ParallelEnv (``encircle_v0.parallel_env``) for
   n = 4, 6, 8, 16 at decision_dt = dt and 0.25 s, against MPE2 ``simple_formation_v1`` and a
   PettingZoo ParallelEnv with no physics at all (the floor of the dict API);
@@ -199,7 +200,7 @@ def rust_batch(
 def run_rust(args: argparse.Namespace, exe: Path) -> dict[str, Any]:
     """The bench binary's ``--agent-steps`` mode (all but the (E, n) grid, which the ``grid``
     section interleaves with Python); returns its parsed lines."""
-    flags = ["--agent-steps", "--only", "kernel,query,crossover,swarm"]
+    flags = ["--agent-steps", "--only", "kernel,query,crossover,swarm,scale"]
     flags += ["--quick"] if args.quick else []
     flags += ["--seconds", str(args.seconds), "--repeat", str(args.repeat)]
     cmd = ["cargo", "bench", "-p", "encircle-core", "--bench", "step", "--", *flags]
@@ -208,7 +209,7 @@ def run_rust(args: argparse.Namespace, exe: Path) -> dict[str, Any]:
     lines = rust_lines(exe, flags)
     print(f"({time.perf_counter() - start:.0f} s)")
     out: dict[str, Any] = {"command": shlex.join(cmd), "kernel": {}, "query": {}}
-    out["swarm"], out["crossover"] = [], {}
+    out["swarm"], out["crossover"], out["scale"] = [], {}, []
     for x in lines:
         if x["kind"] == "config":
             out["config"] = x
@@ -220,6 +221,8 @@ def run_rust(args: argparse.Namespace, exe: Path) -> dict[str, Any]:
             out["swarm"].append(x)
         elif x["kind"] == "crossover":
             out["crossover"][x["n"]] = x
+        elif x["kind"] == "scale":
+            out["scale"].append(x)
     return out
 
 
@@ -251,6 +254,25 @@ def print_rust(rust: dict[str, Any]) -> None:
             brute, grid = x["brute_agent_steps_per_s"], x["grid_agent_steps_per_s"]
             rows.append([str(n), fmt_rate(brute), fmt_rate(grid), fmt_ratio(grid, brute)])
         print(table(["n", "brute force", "grid", "grid / brute"], rows))
+    if rust["scale"]:
+        print(
+            "\nOne environment at the density of the 100-pursuer annulus, grid, one thread:\n"
+            "time per physics step and the memory the environment holds (resident set growth).\n"
+        )
+        rows = []
+        for x in rust["scale"]:
+            per_agent = 1e9 * x["seconds_per_step"] / x["n"]
+            mib = x["resident_bytes"] / 2**20
+            rows.append(
+                [
+                    f"{x['n']:,}",
+                    f"{1e3 * x['seconds_per_step']:.2f} ms",
+                    f"{per_agent:.0f} ns",
+                    f"{mib:.1f} MiB",
+                    f"{x['resident_bytes'] / x['n']:.0f} B",
+                ]
+            )
+        print(table(["n", "per step", "per agent-step", "memory", "per pursuer"], rows))
 
 
 def print_swarm(rust: dict[str, Any], plot: Path | None) -> dict[int, dict[str, float]]:
@@ -731,43 +753,54 @@ def print_targets(res: dict[str, Any]) -> None:
         rows.append([name, text, f"{value:.3g}", verdict])
 
     grid = res.get("grid", {})
-    for e in (1, 64, 1024):
-        v = grid.get((e, 6), {}).get("rust_1")
-        add(f"Rust 1 thread, {e} x 6 >= 10M agent-steps/s", v and v / 1e6, 10, "M agent-steps/s")
-    g = grid.get((1024, 6), {})
-    for label, rust_key, py_key in (
-        ("dt, 1 thread", "rust_1", "dt_1"),
-        ("dt, all threads", "rust_all", "dt_all"),
-        ("0.25 vs x25, 1 thread", "rust25_1", "025_1"),
-        ("0.25 vs x25, all threads", "rust25_all", "025_all"),
-    ):
-        r, p = g.get(rust_key), g.get(py_key)
+
+    def ratio(a: float | None, b: float | None) -> float | None:
+        return a / b if a and b else None
+
+    # The performance issue's table first, then the earlier targets that still stand.
+    for e in (1, 1024):
+        v = grid.get((e, 6), {}).get("025_1")
         add(
-            f"Rust / BatchEnv at 1024 x 6 ({label}) <= 2",
-            r / p if r and p else None,
-            2.0,
-            "ratio",
-            higher=False,
+            f"BatchEnv 1 thread, {e} x 6, 25 physics steps per call >= 15M agent-steps/s",
+            v and v / 1e6,
+            15,
+            "M agent-steps/s",
         )
+    add("the same with light metrics >= 25M agent-steps/s (not built)", None, 25, "M/s")
+    g = grid.get((1024, 6), {})
+    add(
+        "BatchEnv 1024 x 6, one step per call: all threads / one thread >= 2",
+        ratio(g.get("dt_all"), g.get("dt_1")),
+        2.0,
+        "ratio",
+    )
+    add(
+        "BatchEnv 1024 x 6, one step per call, 1 thread: Rust / BatchEnv <= 1.3",
+        ratio(g.get("rust_1"), g.get("dt_1")),
+        1.3,
+        "ratio",
+        higher=False,
+    )
+    add(
+        "BatchEnv 1024 x 6, one step per call, all threads: BatchEnv / NumPy >= 5",
+        ratio(g.get("dt_all"), g.get("numpy")),
+        5.0,
+        "ratio",
+    )
     par = res.get("parallel", {}).get(6, {})
-    add("ParallelEnv n = 6, dt >= 50k env-steps/s", par.get("encircle_dt"), 5e4, "env-steps/s")
-    mpe = par.get("mpe2")
+    add("ParallelEnv n = 6, dt >= 100k env-steps/s", par.get("encircle_dt"), 1e5, "env-steps/s")
     add(
         "ParallelEnv n = 6, dt >= 10x MPE2 simple_formation n = 6",
-        par["encircle_dt"] / mpe if mpe and par.get("encircle_dt") else None,
+        ratio(par.get("encircle_dt"), par.get("mpe2")),
         10,
         "ratio",
     )
-    for (e, n), goal in (((1, 6), 100), ((1024, 6), 5)):
-        numpy_rate = grid.get((e, n), {}).get("numpy")
-        for key, label in (("rust_1", "1 thread"), ("rust_all", "all threads")):
-            r = grid.get((e, n), {}).get(key)
-            add(
-                f"Rust ({label}) / NumPy at {e} x {n} >= {goal}",
-                r / numpy_rate if r and numpy_rate else None,
-                goal,
-                "ratio",
-            )
+    add(
+        "Rust (1 thread) / NumPy at 1 x 6 >= 100",
+        ratio(grid.get((1, 6), {}).get("rust_1"), grid.get((1, 6), {}).get("numpy")),
+        100,
+        "ratio",
+    )
     swarm = res.get("swarm", {})
     a10, a1000 = swarm.get(10, {}).get("auto"), swarm.get(1000, {}).get("auto")
     add(

@@ -16,7 +16,9 @@
 //!   - `query`: the nearest-colliding query, brute force against grid;
 //!   - `crossover`: the full step, brute force against grid, for small n (where
 //!     `SearchMethod::Auto` should switch);
-//!   - `swarm`: one environment of n = 10 ... 4000 under each search method.
+//!   - `swarm`: one environment of n = 10 ... 4000 under each search method;
+//!   - `scale`: one environment of 1000, 10,000 and 100,000 pursuers at constant density,
+//!     seconds per physics step and resident memory.
 //! - `... -- --batch E N THREADS SUBSTEPS [--seconds S] [--repeat R]` prints one `batch`
 //!   figure, so that `benchmarks/run.py` can interleave it with its Python measurements; and
 //!   `... -- --spin E N SECONDS` just steps, for profilers.
@@ -168,7 +170,7 @@ struct Options {
     seconds: f64,
     repeat: usize,
     quick: bool,
-    /// Sections to run (`batch`, `kernel`, `query`, `crossover`, `swarm`); empty: all.
+    /// Sections to run (`batch`, `kernel`, `query`, `crossover`, `swarm`, `scale`); empty: all.
     only: Vec<String>,
 }
 
@@ -415,6 +417,9 @@ fn agent_steps(opt: &Options) {
             );
         }
     }
+    if opt.runs("scale") {
+        scale(opt);
+    }
     // Swarms: the first second (100 steps) of episodes, so each keeps its initial density.
     if opt.runs("swarm") {
         let (window, secs) = if opt.quick { (20, 0.1) } else { (100, secs) };
@@ -445,6 +450,51 @@ fn agent_steps(opt: &Options) {
                 );
             }
         }
+    }
+}
+
+/// Resident memory of this process [bytes] (Linux `/proc/self/status` `VmRSS`; 0 elsewhere).
+fn resident_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|status| {
+            let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+            let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+            Some(kib * 1024)
+        })
+        .unwrap_or(0)
+}
+
+/// `scale`: one environment of 1000, 10,000 and 100,000 pursuers at the constant density of
+/// the built-in annulus with 100 pursuers (grid search, one thread): time per physics step and
+/// the memory the environment holds (resident set before and after building it).
+fn scale(opt: &Options) {
+    let sizes: &[usize] = if opt.quick {
+        &[1000, 10_000]
+    } else {
+        &[1000, 10_000, 100_000]
+    };
+    for &n in sizes {
+        let before = resident_bytes();
+        let scenario = constant_density(n);
+        let mut sim = batch(&scenario, 1, 1, SearchMethod::Auto);
+        let bytes = resident_bytes().saturating_sub(before);
+        sim.step(None, 1).unwrap(); // warm-up
+        let budget = Duration::from_secs_f64(opt.seconds.max(0.5));
+        let mut best = f64::INFINITY;
+        for _ in 0..opt.repeat.max(1) {
+            let (start, mut steps) = (Instant::now(), 0u32);
+            while steps < 3 || start.elapsed() < budget {
+                sim.step(None, 1).unwrap();
+                steps += 1;
+            }
+            best = best.min(start.elapsed().as_secs_f64() / f64::from(steps));
+        }
+        println!(
+            "{{\"kind\": \"scale\", \"n\": {n}, \"seconds_per_step\": {best:.6e}, \
+             \"agent_steps_per_s\": {:.1}, \"resident_bytes\": {bytes}}}",
+            n as f64 / best
+        );
     }
 }
 
