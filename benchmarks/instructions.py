@@ -7,15 +7,17 @@ Wall-clock rates on a shared 2-core machine move by tens of percent from one min
 instruction counts of the same binary and input repeat exactly, so they are what CI can gate on.
 Each workload of the bench binary ``crates/encircle-core/benches/instructions.rs`` is run under
 ``valgrind --tool=callgrind`` collecting only inside its ``measured`` function (set-up and
-warm-up excluded), and the total is divided by the units the binary reports (agent-steps, or
-pursuers queried). A count that rises by more than ``--tolerance`` (5%) over
+warm-up excluded), and the counts are divided by the units the binary reports (agent-steps, or
+pursuers queried). The gate is on the instructions executed in encircle's own code (the bench
+binary, without libm and libc): glibc picks its sin/cos/atan2 variant for the CPU (``__sin_fma``
+here), so the libm part of the total can differ between machines that run the same binary; the
+total is printed beside it. A count that rises by more than ``--tolerance`` (5%) over
 ``benchmarks/instructions.json`` fails; the baseline is changed only deliberately, with
 ``--update`` and the reason in the commit message. A count that falls by more than the tolerance
 is reported, so that the baseline can be tightened.
 
-Counts depend on the compiler (``rustc -V``, recorded in the baseline) and slightly on which
-variants of libm's sin/cos/atan2 glibc picks for the CPU; the script names both when a check
-fails.
+Counts depend on the compiler (``rustc -V``, recorded in the baseline), which the script
+names when a check fails.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -39,8 +42,42 @@ BASELINE = ROOT / "benchmarks" / "instructions.json"
 TOLERANCE = 0.05
 
 
-def count(exe: Path, workload: str) -> tuple[float, str]:
-    """Instructions per unit of ``workload`` and the unit's name."""
+def self_cost_by_object(text: str) -> dict[str, int]:
+    """Instructions executed in each ELF object (the binary, libm, libc...) of a callgrind
+    output file: the self cost of its functions, summed.
+
+    The format (valgrind's "Callgrind Format Specification"): ``ob=`` names the object of the
+    functions that follow, as ``ob=(id) path`` the first time and ``ob=(id)`` after that;
+    a cost line is a position and the event counts (here only Ir); the cost line right after a
+    ``calls=`` line is the inclusive cost of that call, which belongs to the callee and is
+    skipped here.
+    """
+    names: dict[str, str] = {}
+    costs: dict[str, int] = {}
+    current, after_call = "", False
+    for line in text.splitlines():
+        if line.startswith(("ob=", "cob=")):
+            # cob= (the object of a call's target) can be the first to name an object.
+            ref, _, name = line.partition("=")[2].partition(" ")
+            if name:
+                names[ref] = name
+            if line.startswith("ob="):
+                current = names.get(ref, ref)
+        elif line.startswith("calls="):
+            after_call = True
+        elif line[:1].isdigit() or line[:1] in "+-*":
+            if after_call:
+                after_call = False
+                continue
+            fields = line.split()
+            if len(fields) >= 2:
+                costs[current] = costs.get(current, 0) + int(fields[1])
+    return costs
+
+
+def count(exe: Path, workload: str) -> dict[str, Any]:
+    """Instructions per unit of ``workload``: in all (``instructions``) and in encircle's own
+    code (``own``, the bench binary without libm and libc), with the unit's name."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "callgrind.out"
         cmd = [
@@ -57,10 +94,19 @@ def count(exe: Path, workload: str) -> tuple[float, str]:
             tail = proc.stderr[-2000:]
             raise RuntimeError(f"{workload}: valgrind failed ({proc.returncode}): {tail}")
         report = json.loads(proc.stdout.strip().splitlines()[-1])
-        totals = re.search(r"^(?:summary|totals):\s+(\d+)", out.read_text(), re.MULTILINE)
-        if totals is None or int(totals.group(1)) == 0:
-            raise RuntimeError(f"{workload}: callgrind collected nothing (was `measured` inlined?)")
-    return int(totals.group(1)) / report["units"], report["unit"]
+        text = out.read_text()
+    totals = re.search(r"^(?:summary|totals):\s+(\d+)", text, re.MULTILINE)
+    by_object = self_cost_by_object(text)
+    if totals is None or int(totals.group(1)) == 0:
+        raise RuntimeError(f"{workload}: callgrind collected nothing (was `measured` inlined?)")
+    if sum(by_object.values()) != int(totals.group(1)):
+        raise RuntimeError(f"{workload}: the objects' costs do not add up to callgrind's total")
+    units = report["units"]
+    return {
+        "instructions": round(int(totals.group(1)) / units, 1),
+        "own": round(by_object.get(str(exe.resolve()), 0) / units, 1),
+        "per": report["unit"],
+    }
 
 
 def output(*cmd: str | Path) -> str:
@@ -79,10 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     exe = build_bench("instructions")
     names = output(exe, "--list").split()
-    measured = {}
-    for name in names:
-        per_unit, unit = count(exe, name)
-        measured[name] = {"instructions": round(per_unit, 1), "per": unit}
+    measured = {name: count(exe, name) for name in names}
     rustc = output("rustc", "-V")
 
     if args.update:
@@ -91,20 +134,20 @@ def main(argv: list[str] | None = None) -> int:
         tmp.write_text(json.dumps(data, indent=2) + "\n")
         os.replace(tmp, args.baseline)
         for name, m in measured.items():
-            print(f"{name:32s} {m['instructions']:12.1f} instructions per {m['per']}")
+            print(f"{name:30s} {m['own']:9.1f} own {m['instructions']:9.1f} in all, per {m['per']}")
         print(f"wrote {args.baseline} ({rustc})")
         return 0
 
     base = json.loads(args.baseline.read_text())
     failed = []
-    print(f"{'workload':32s} {'baseline':>12s} {'now':>12s} {'change':>8s}")
+    print(f"{'workload':30s} {'own: baseline':>14s} {'now':>9s} {'change':>8s} {'in all':>9s}")
     for name, m in measured.items():
         old = base["workloads"].get(name)
         if old is None:
-            print(f"{name:32s} {'-':>12s} {m['instructions']:12.1f}   (new: run --update)")
+            print(f"{name:30s} {'-':>14s} {m['own']:9.1f}   (new: run --update)")
             failed.append(name)
             continue
-        change = m["instructions"] / old["instructions"] - 1.0
+        change = m["own"] / old["own"] - 1.0
         verdict = ""
         if change > args.tolerance:
             verdict = "  ROSE"
@@ -112,14 +155,14 @@ def main(argv: list[str] | None = None) -> int:
         elif change < -args.tolerance:
             verdict = "  fell: tighten the baseline with --update"
         print(
-            f"{name:32s} {old['instructions']:12.1f} {m['instructions']:12.1f} "
-            f"{change:+8.1%}{verdict}"
+            f"{name:30s} {old['own']:14.1f} {m['own']:9.1f} {change:+8.1%} "
+            f"{m['instructions']:9.1f}{verdict}"
         )
     if failed:
         print(
-            f"instruction counts of {', '.join(failed)} rose over {args.tolerance:.0%} of "
-            f"{args.baseline} (baseline built with {base['rustc']}, now {rustc}); "
-            "if the rise is deliberate, rerun with --update and say why in the commit",
+            f"instructions per unit in encircle's own code of {', '.join(failed)} rose over "
+            f"{args.tolerance:.0%} of {args.baseline} (baseline built with {base['rustc']}, now "
+            f"{rustc}); if the rise is deliberate, rerun with --update and say why in the commit",
             file=sys.stderr,
         )
         return 1
