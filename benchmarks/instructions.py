@@ -139,13 +139,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     base = json.loads(args.baseline.read_text())
-    failed = []
+    failed, missing = [], []
     print(f"{'workload':30s} {'own: baseline':>14s} {'now':>9s} {'change':>8s} {'in all':>9s}")
     for name, m in measured.items():
         old = base["workloads"].get(name)
         if old is None:
             print(f"{name:30s} {'-':>14s} {m['own']:9.1f}   (new: run --update)")
-            failed.append(name)
+            missing.append(name)
             continue
         change = m["own"] / old["own"] - 1.0
         verdict = ""
@@ -158,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{name:30s} {old['own']:14.1f} {m['own']:9.1f} {change:+8.1%} "
             f"{m['instructions']:9.1f}{verdict}"
         )
+    if missing:
+        print(f"no baseline for {', '.join(missing)}: run with --update", file=sys.stderr)
     if failed:
         print(
             f"instructions per unit in encircle's own code of {', '.join(failed)} rose over "
@@ -165,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{rustc}); if the rise is deliberate, rerun with --update and say why in the commit",
             file=sys.stderr,
         )
+    if failed or missing:
         return 1
     print(f"instruction counts within {args.tolerance:.0%} of the baseline ({rustc})")
     return 0

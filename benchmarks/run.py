@@ -357,7 +357,9 @@ def print_swarm(rust: dict[str, Any], plot: Path | None) -> dict[int, dict[str, 
 # ------------------------------------------------------------------------------------------------
 
 
-def batch_env_chunk(envs: int, n: int, threads: int, decision_dt: float) -> Chunk:
+def batch_env_chunk(
+    envs: int, n: int, threads: int, decision_dt: float, metrics: str = "full"
+) -> Chunk:
     """``BatchEnv.step(None)`` (analytic law) calls; returns agent-physics-steps done."""
     import encircle
 
@@ -368,6 +370,7 @@ def batch_env_chunk(envs: int, n: int, threads: int, decision_dt: float) -> Chun
         decision_dt=decision_dt,
         threads=threads,
         on_collision="penalize",  # constant work: nobody leaves the simulation
+        metrics=metrics,
     )
     env.reset(seed=0)
     substeps = round(decision_dt / DT)
@@ -420,6 +423,7 @@ def run_grid(args: argparse.Namespace, exe: Path) -> dict[tuple[int, int], dict[
             "rust25_all": rust_batch(exe, envs, n, 0, 25, sec),
             "025_1": timed(batch_env_chunk(envs, n, 1, 0.25), sec),
             "025_all": timed(batch_env_chunk(envs, n, 0, 0.25), sec),
+            "025_1_light": timed(batch_env_chunk(envs, n, 1, 0.25, "light"), sec),
             "numpy": timed(numpy_chunk(envs, n), sec),
         }
         out[(envs, n)] = compare(alts, args.repeat)
@@ -439,6 +443,7 @@ def print_grid(grid: dict[tuple[int, int], dict[str, float]]) -> None:
         ("Rust x25 all", "rust25_all"),
         ("BatchEnv 0.25 1T", "025_1"),
         ("BatchEnv 0.25 all", "025_all"),
+        ("BatchEnv 0.25 1T light", "025_1_light"),
         ("NumPy", "numpy"),
     ]
     rows = [[f"{e} x {n}"] + [fmt_rate(grid[(e, n)].get(key)) for _, key in cols] for e, n in grid]
@@ -766,7 +771,14 @@ def print_targets(res: dict[str, Any]) -> None:
             15,
             "M agent-steps/s",
         )
-    add("the same with light metrics >= 25M agent-steps/s (not built)", None, 25, "M/s")
+    for e in (1, 1024):
+        v = grid.get((e, 6), {}).get("025_1_light")
+        add(
+            f'the same, {e} x 6, metrics="light" >= 25M agent-steps/s',
+            v and v / 1e6,
+            25,
+            "M agent-steps/s",
+        )
     g = grid.get((1024, 6), {})
     add(
         "BatchEnv 1024 x 6, one step per call: all threads / one thread >= 2",

@@ -152,6 +152,7 @@ OPTION_FIELDS = (
     "on_collision",
     "residual_base",
     "safety_filter",
+    "metrics",
 )
 
 
@@ -187,6 +188,31 @@ def test_the_fields_table_covers_every_field():
     k5 = ENCOUNTER_BASE.replace(params=encircle.GuidanceParams(k=5.0))
     assert differs(rollout(ENCOUNTER_BASE), rollout(k5))
     assert differs(rollout(EnvConfig()), rollout(EnvConfig(scenario="paper-six")))
+
+
+def test_light_metrics_keep_every_step_output_and_refuse_a_summary():
+    """`metrics="light"` skips the per-step bookkeeping of the summary, nothing the step
+    outputs: observations, rewards (the effort term included), ends, collisions, separations
+    and accelerations are bit-identical to full metrics, and the summary is refused."""
+    full = ENCOUNTER_BASE.replace(effort_weight=1.0)
+    light = full.replace(metrics="light")
+    runs, collided = [], False
+    for config in (full, light):
+        env = encircle._native.EnvBatch(2, config)
+        env.reset(seed=5)
+        out = [env.obs.copy()]
+        for k in range(40):
+            env.step(np.full((2, env.n_pursuers), -0.6 if k % 2 else 0.3))
+            out += [env.obs.copy(), env.rewards.copy(), env.terminated.copy()]
+            out += [env.collided.copy(), env.min_distance.copy(), env.accel.copy()]
+            collided |= bool(env.collided.any())
+        runs.append((env, out))
+    (_, full_out), (light_env, light_out) = runs
+    assert collided and not differs(full_out, light_out)
+    with pytest.raises(ConfigError, match="`metrics`"):
+        light_env.summary(0)
+    with pytest.raises(encircle.UnknownOptionError, match="metrics"):
+        EnvConfig(metrics="lite")
 
 
 def test_the_near_miss_term_acts():

@@ -7,7 +7,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from instructions import self_cost_by_object  # noqa: E402 - lives in benchmarks/
+from instructions import self_cost_by_object
 
 # A callgrind file in the shape valgrind 3.19 writes: `main` in the binary costs 10 + 5 itself
 # and calls `sin` in libm (inclusive 7, which is sin's, not main's); `sin` costs 3 + 4 itself.

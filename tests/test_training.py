@@ -352,3 +352,14 @@ def test_untrained_residual_is_the_law_whatever_the_options() -> None:
     )
     obs = model.get_env().reset()
     assert not model.predict(obs, deterministic=True)[0].any()
+
+
+def test_training_keeps_light_metrics_and_evaluation_all_of_them(trained: Path) -> None:
+    assert experiment.Experiment().env.metrics == "light"
+    assert experiment.Experiment.from_dict({}).env.metrics == "light"
+    assert experiment.Experiment.from_dict({"env": {"metrics": "full"}}).env.metrics == "full"
+    # The tiny run trained with light metrics; its periodic evaluations (which need episode
+    # summaries) ran on full ones.
+    meta = json.loads((trained / "s0" / "policy.json").read_text())
+    assert meta["env_config"]["metrics"] == "light"
+    assert json.loads((trained / "s0" / "evaluations.json").read_text())

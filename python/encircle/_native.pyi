@@ -200,6 +200,7 @@ class EnvConfig:
         filter_range: float | None = None,
         filter_margin: float | None = None,
         filter_gain: float | None = None,
+        metrics: Literal["full", "light"] | None = None,
     ) -> EnvConfig: ...
     def replace(self, **changes: Any) -> EnvConfig: ...
     @staticmethod
@@ -264,6 +265,8 @@ class EnvConfig:
     def filter_margin(self) -> float | None: ...
     @property
     def filter_gain(self) -> float: ...
+    @property
+    def metrics(self) -> Literal["full", "light"]: ...
 
 @final
 class EnvBatch:

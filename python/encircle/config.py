@@ -31,6 +31,7 @@ _CHOICES = {
     "residual_base": ("saturated", "demand"),
     "safety_filter": ("none", "reciprocal", "worst-case"),
     "law": ("sliding-mode", "circular-formation"),
+    "metrics": ("full", "light"),
 }
 
 

@@ -153,6 +153,8 @@ def controller_config(controller: Controller, episodes: EnvConfig) -> EnvConfig:
         "collision_radius": episodes.collision_radius,
         "enclose_tolerance": episodes.enclose_tolerance,
         "on_collision": "penalize",
+        # A policy trained with light metrics is still evaluated on every metric.
+        "metrics": "full",
         **{name: getattr(episodes, name) for name in FILTER_FIELDS},
     }
     if controller.policy is None:

@@ -10,7 +10,8 @@ the key; the defaults are the fields' defaults below, stated nowhere else)::
     env_threads = 1              # the engine's worker threads (0: all cores)
 
     [env]                        # an encircle.EnvConfig table (EnvConfig.fields() lists it);
-    residual_scale = 100.0       # the control mode comes from [controller] mode
+    residual_scale = 100.0       # the control mode comes from [controller] mode; metrics is
+                                 # "light" unless set (evaluation always keeps "full")
     residual_base = "saturated"
     params = { avoidance = false }
 
@@ -175,12 +176,20 @@ class EvaluationTable:
         return list(range(self.first_seed, self.first_seed + self.episodes))
 
 
+#: What the training environment keeps of the per-pursuer metrics: training reads only the
+#: step outputs (rewards, collisions), and periodic evaluation runs its own full-metrics env.
+TRAINING_METRICS = "light"
+
+
 @dataclass(frozen=True)
 class Experiment:
     """A whole experiment file; see the module docs."""
 
-    #: The environment, with ``control`` set from ``controller.mode``.
-    env: EnvConfig = field(default_factory=lambda: EnvConfig(control="residual"))
+    #: The environment, with ``control`` set from ``controller.mode``; training keeps only the
+    #: light metrics (collisions and separation) unless the file says ``metrics = "full"``.
+    env: EnvConfig = field(
+        default_factory=lambda: EnvConfig(control="residual", metrics=TRAINING_METRICS)
+    )
     controller: ControllerTable = field(default_factory=ControllerTable)
     ppo: PPOTable = field(default_factory=PPOTable)
     evaluation: EvaluationTable = field(default_factory=EvaluationTable)
@@ -276,7 +285,9 @@ class Experiment:
                 "remove it from [env]"
             )
         try:
-            values["env"] = EnvConfig.from_dict({**env, "control": controller.mode})
+            values["env"] = EnvConfig.from_dict(
+                {"metrics": TRAINING_METRICS, **env, "control": controller.mode}
+            )
         except UnknownKeywordError as err:
             raise UnknownKeywordError(f"[env]: {err}") from None
         scalars = {k: v for k, v in data.items() if k not in tables and k != "env"}

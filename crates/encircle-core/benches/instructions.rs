@@ -18,7 +18,7 @@
 use std::hint::black_box;
 
 use encircle_core::batch::{BatchConfig, BatchSim};
-use encircle_core::config::{ControlSpec, EnvConfig, RunOptions};
+use encircle_core::config::{ControlSpec, EnvConfig, MetricsMode, RunOptions};
 use encircle_core::control::ControlMode;
 use encircle_core::env::{EnvBatch, OutputBuffers};
 use encircle_core::geometry::Relative;
@@ -70,10 +70,11 @@ fn batch_step(envs: usize, n: usize) -> u64 {
 
 /// `EnvBatch::step` with residual control and zero actions (the training path: physics,
 /// rewards, observations, autoreset), one decision of 25 physics steps per call.
-fn env_step(envs: usize, n: usize) -> u64 {
+fn env_step(envs: usize, n: usize, metrics: MetricsMode) -> u64 {
     let config = EnvConfig {
         n_pursuers: Some(n),
         control: ControlSpec::All(ControlMode::Residual),
+        metrics,
         ..EnvConfig::default()
     };
     let options = RunOptions {
@@ -122,10 +123,15 @@ fn nearest_colliding(method: SearchMethod, n: usize) -> u64 {
 /// Name, units and runner of every workload.
 type Workload = (&'static str, &'static str, fn() -> u64);
 
-const WORKLOADS: [Workload; 5] = [
+const WORKLOADS: [Workload; 6] = [
     ("batch_step/1024x6", "agent-step", || batch_step(1024, 6)),
     ("batch_step/16x100", "agent-step", || batch_step(16, 100)),
-    ("env_step/64x6", "agent-step", || env_step(64, 6)),
+    ("env_step/64x6", "agent-step", || {
+        env_step(64, 6, MetricsMode::Full)
+    }),
+    ("env_step/64x6/light", "agent-step", || {
+        env_step(64, 6, MetricsMode::Light)
+    }),
     ("nearest_colliding/brute/n100", "pursuer", || {
         nearest_colliding(SearchMethod::BruteForce, 100)
     }),

@@ -17,7 +17,7 @@
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::config::EnvConfig;
+use crate::config::{EnvConfig, MetricsMode};
 use crate::control::{check_actions, ControlMode, Residual};
 use crate::error::{require_len, require_positive, EncircleError, Result};
 use crate::geometry::{closest_approach, distance_squared, Relative};
@@ -54,6 +54,8 @@ pub struct BatchConfig {
     pub search: SearchMethod,
     /// Worker threads; 0 uses rayon's global pool (all cores). Default 0.
     pub threads: usize,
+    /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
+    pub metrics: MetricsMode,
 }
 
 impl BatchConfig {
@@ -76,6 +78,7 @@ impl BatchConfig {
             safety: None,
             search: SearchMethod::Auto,
             threads: 0,
+            metrics: d.metrics,
         }
     }
 
@@ -152,6 +155,7 @@ pub(crate) struct StepSettings<'a> {
     enclose_tolerance: f64,
     safety: Option<SafetyFilter>,
     cell: f64,
+    metrics: MetricsMode,
 }
 
 impl World {
@@ -360,20 +364,24 @@ impl World {
                 set.dt,
             );
             (self.x[i], self.y[i], self.heading[i]) = (next.x, next.y, next.heading);
-            let step = AgentStep {
-                accel,
-                saturated,
-                sliding: cmd.sliding,
-                nearest: if cmd.repulsion { self.nearest[i] } else { None },
-                bearing: own.bearing,
-                abs_range_error: own.range_error(p.radius).abs(),
-                filter: filtered.map(|(nominal, out)| FilterStep {
-                    correction: (out.accel - nominal).abs(),
-                    intervened: out.intervened,
-                    infeasible: out.infeasible,
-                }),
-            };
-            self.metrics[i].record(&step, set.dt, t_start, orbit, set.enclose_tolerance);
+            if set.metrics == MetricsMode::Full {
+                let step = AgentStep {
+                    accel,
+                    saturated,
+                    sliding: cmd.sliding,
+                    nearest: if cmd.repulsion { self.nearest[i] } else { None },
+                    bearing: own.bearing,
+                    abs_range_error: own.range_error(p.radius).abs(),
+                    filter: filtered.map(|(nominal, out)| FilterStep {
+                        correction: (out.accel - nominal).abs(),
+                        intervened: out.intervened,
+                        infeasible: out.infeasible,
+                    }),
+                };
+                self.metrics[i].record(&step, set.dt, t_start, orbit, set.enclose_tolerance);
+            } else {
+                self.metrics[i].record_effort(accel, set.dt);
+            }
         }
         self.target.advance(set.dt);
         self.steps += 1;
@@ -738,6 +746,7 @@ impl BatchSim {
                 enclose_tolerance: self.config.enclose_tolerance,
                 safety: self.config.safety,
                 cell: self.cell,
+                metrics: self.config.metrics,
             },
             zeros: &self.zeros,
         };

@@ -62,6 +62,46 @@ impl CollisionPolicy {
     }
 }
 
+/// Which per-pursuer metrics the engine keeps during an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum MetricsMode {
+    /// Everything an [`crate::metrics::EpisodeSummary`] reports: collisions and separation,
+    /// effort, saturation, repulsion, reversals, chattering, enclosing, the safety filter's
+    /// interventions. The default, and what evaluation and the CLI use.
+    #[default]
+    #[serde(rename = "full")]
+    Full,
+    /// Only what training needs: collisions (their times) and the closest approach of every
+    /// pair, which the step outputs and rewards carry anyway. The rest of the per-step
+    /// bookkeeping is skipped, so an episode summary cannot be asked for. The default of
+    /// `encircle train`.
+    #[serde(rename = "light")]
+    Light,
+}
+
+impl MetricsMode {
+    /// Accepted names, in the order of the variants.
+    pub const NAMES: [&'static str; 2] = ["full", "light"];
+
+    /// Parses `"full"` or `"light"`.
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "full" => Ok(Self::Full),
+            "light" => Ok(Self::Light),
+            _ => Err(EncircleError::UnknownOption {
+                what: "metrics".into(),
+                value: name.into(),
+                allowed: Self::NAMES.join(", "),
+            }),
+        }
+    }
+
+    /// The mode's name as [`MetricsMode::parse`] reads it.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
 /// When finished environments start their next episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum AutoReset {
@@ -179,11 +219,13 @@ pub struct EnvConfig {
     /// Class-K gain gamma of the safety filter's condition h' >= -gamma h [1/s]. Default that
     /// of [`SafetyFilter::default`], 2.
     pub filter_gain: f64,
+    /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
+    pub metrics: MetricsMode,
 }
 
 /// Every field of [`EnvConfig`] with its unit and meaning, in declaration order, for
 /// generated documentation. The defaults come from [`EnvConfig::default`].
-pub const FIELDS: [(&str, &str, &str); 23] = [
+pub const FIELDS: [(&str, &str, &str); 24] = [
     (
         "scenario",
         "",
@@ -287,6 +329,11 @@ pub const FIELDS: [(&str, &str, &str); 23] = [
         "1/s",
         "gain gamma of the safety filter's condition h' >= -gamma h",
     ),
+    (
+        "metrics",
+        "",
+        "\"full\" (every episode metric) or \"light\" (collisions and separation only; no summary)",
+    ),
 ];
 
 impl Default for EnvConfig {
@@ -316,6 +363,7 @@ impl Default for EnvConfig {
             filter_range: None,
             filter_margin: None,
             filter_gain: SafetyFilter::default().gain,
+            metrics: MetricsMode::Full,
         }
     }
 }

@@ -25,7 +25,9 @@
 //! | 8 + 5m .. | mask, x / r_s, y / r_s, cos dchi, sin dchi | the m-th nearest pursuer within r_s in the pursuer's own frame (x ahead, y to the left), nearest first; zeros and mask 0 beyond the count |
 
 use crate::batch::{BatchConfig, BatchSim, World};
-use crate::config::{AutoReset, CollisionPolicy, EnvConfig, Resolved, RunOptions, MAX_NEIGHBOURS};
+use crate::config::{
+    AutoReset, CollisionPolicy, EnvConfig, MetricsMode, Resolved, RunOptions, MAX_NEIGHBOURS,
+};
 use crate::control::{check_actions, Residual};
 use crate::error::{require_len, EncircleError, Result};
 use crate::geometry::{angular_spacing, distance_squared, radial_separation};
@@ -407,6 +409,7 @@ impl EnvBatch {
             safety: resolved.safety,
             search: SearchMethod::Auto,
             threads: options.threads,
+            metrics: config.metrics,
         })?;
         let cells = num_envs * resolved.num_pursuers();
         Ok(Self {
@@ -609,9 +612,17 @@ impl EnvBatch {
         Ok(())
     }
 
-    /// A summary of environment `e`'s current episode (see [`EpisodeSummary`]).
+    /// A summary of environment `e`'s current episode (see [`EpisodeSummary`]); an error
+    /// under [`MetricsMode::Light`], which does not keep what a summary reports.
     pub fn summary(&self, e: usize) -> Result<EpisodeSummary> {
         self.check_env(e)?;
+        if self.config.metrics == MetricsMode::Light {
+            return Err(EncircleError::invalid(
+                "metrics",
+                "\"light\"",
+                "\"full\" for an episode summary (light keeps only collisions and separation)",
+            ));
+        }
         Ok(self.sim.summary(e))
     }
 }

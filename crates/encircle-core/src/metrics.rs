@@ -172,6 +172,14 @@ impl AgentMetrics {
         self.steps += 1;
     }
 
+    /// The light-metrics step ([`crate::config::MetricsMode::Light`]): only the integral of
+    /// a^2 [m^2/s^3] that the reward's effort term reads, for an acceleration `accel` [m/s^2]
+    /// held for `dt` [s].
+    #[inline]
+    pub fn record_effort(&mut self, accel: f64, dt: f64) {
+        self.effort_l2 += accel * accel * dt;
+    }
+
     /// Notes a separation of `distance` [m] to some pursuer at time `t` [s].
     #[inline]
     pub fn observe_distance(&mut self, distance: f64, t: f64, collision_radius: f64) {

@@ -4,7 +4,7 @@
 //! engine types, and every value is checked by the core's [`EnvConfig::resolve`]. The defaults
 //! are the core's; `None` for any keyword means "the default".
 
-use encircle_core::config::{parse_safety_filter, CollisionPolicy, EnvConfig, FIELDS};
+use encircle_core::config::{parse_safety_filter, CollisionPolicy, EnvConfig, MetricsMode, FIELDS};
 use encircle_core::control::{ControlMode, ResidualBase};
 use encircle_core::guidance::{GuidanceParams, LawKind};
 use encircle_core::scenario::Scenario;
@@ -87,6 +87,21 @@ fn parse_control(value: &Bound<'_, PyAny>) -> PyEncircleResult<Vec<ControlMode>>
         .collect::<Result<_, _>>()?)
 }
 
+/// Checks that `value`, given for the keyword `name`, is a string that `parse` accepts (the
+/// error of either names the keyword, the value and what is allowed).
+fn check_name<T>(
+    name: &str,
+    value: &Bound<'_, PyAny>,
+    not_a_string: &str,
+    parse: impl FnOnce(&str) -> encircle_core::error::Result<T>,
+) -> PyResult<()> {
+    let text: String = value
+        .extract()
+        .map_err(|_| PyEncircleError(EncircleError::invalid(name, repr_of(value), not_a_string)))?;
+    parse(&text).map_err(PyEncircleError)?;
+    Ok(())
+}
+
 /// `base` with the keywords of `changes` applied and the result validated; `caller` is the
 /// public function the keywords were given to, named in errors.
 pub fn build(
@@ -125,47 +140,28 @@ pub fn build(
                 });
             }
             ("residual_base", false) => {
-                let text: String = value.extract().map_err(|_| {
-                    PyEncircleError(EncircleError::invalid(
-                        "residual_base",
-                        repr_of(&value),
-                        "must be a string",
-                    ))
-                })?;
-                ResidualBase::parse(&text).map_err(PyEncircleError)?;
+                check_name(&name, &value, "must be a string", ResidualBase::parse)?;
                 fields.set_item(&name, value)?;
             }
             ("on_collision", false) => {
-                let text: String = value.extract().map_err(|_| {
-                    PyEncircleError(EncircleError::invalid(
-                        "on_collision",
-                        repr_of(&value),
-                        "must be a string",
-                    ))
-                })?;
-                CollisionPolicy::parse(&text).map_err(PyEncircleError)?;
+                check_name(&name, &value, "must be a string", CollisionPolicy::parse)?;
                 fields.set_item(&name, value)?;
             }
             ("law", false) => {
-                let text: String = value.extract().map_err(|_| {
-                    PyEncircleError(EncircleError::invalid(
-                        "law",
-                        repr_of(&value),
-                        "must be a string",
-                    ))
-                })?;
-                LawKind::parse(&text).map_err(PyEncircleError)?;
+                check_name(&name, &value, "must be a string", LawKind::parse)?;
+                fields.set_item(&name, value)?;
+            }
+            ("metrics", false) => {
+                check_name(&name, &value, "must be a string", MetricsMode::parse)?;
                 fields.set_item(&name, value)?;
             }
             ("safety_filter", false) => {
-                let text: String = value.extract().map_err(|_| {
-                    PyEncircleError(EncircleError::invalid(
-                        "safety_filter",
-                        repr_of(&value),
-                        "must be None or a string",
-                    ))
-                })?;
-                parse_safety_filter(&text).map_err(PyEncircleError)?;
+                check_name(
+                    &name,
+                    &value,
+                    "must be None or a string",
+                    parse_safety_filter,
+                )?;
                 fields.set_item(&name, value)?;
             }
             (_, true) => match defaults.get_item(&name)? {
@@ -392,6 +388,11 @@ impl PyEnvConfig {
     #[getter]
     fn filter_gain(&self) -> f64 {
         self.0.filter_gain
+    }
+    /// "full" or "light".
+    #[getter]
+    fn metrics(&self) -> &'static str {
+        self.0.metrics.name()
     }
 
     fn __reduce__(slf: &Bound<'_, Self>) -> PyResult<(Py<PyAny>, (String,))> {
