@@ -115,13 +115,15 @@ pub enum ControlSpec {
 }
 
 impl Default for ControlSpec {
+    /// Residual for all: a zero action is exactly the paper's law, and a learner's actions
+    /// act (under `"analytic"` they would be ignored).
     fn default() -> Self {
-        Self::All(ControlMode::Analytic)
+        Self::All(ControlMode::Residual)
     }
 }
 
 /// The RL environment's configuration. Field names are the public keyword names of
-/// `encircle.EnvConfig` and `encircle_v0.parallel_env`.
+/// `encircle.EnvConfig` and `encircle_v1.parallel_env`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EnvConfig {
@@ -131,7 +133,7 @@ pub struct EnvConfig {
     pub scenario: Scenario,
     /// Number of pursuers n. Default `None`: the scenario's.
     pub n_pursuers: Option<usize>,
-    /// Control mode of each pursuer. Default `"analytic"` for all.
+    /// Control mode of each pursuer. Default `"residual"` for all.
     pub control: ControlSpec,
     /// Guidance parameters. Default `None`: the scenario's.
     pub params: Option<GuidanceParams>,
@@ -197,7 +199,7 @@ pub const FIELDS: [(&str, &str, &str); 23] = [
     (
         "control",
         "",
-        "\"analytic\", \"residual\" or \"direct\", or a list with one per pursuer",
+        "\"residual\" (law + action), \"direct\" or \"analytic\" (actions ignored), or a list with one per pursuer",
     ),
     (
         "params",
@@ -549,7 +551,7 @@ mod tests {
     fn defaults_resolve() {
         let r = EnvConfig::default().resolve().unwrap();
         assert_eq!((r.substeps, r.max_steps, r.num_pursuers()), (25, 480, 6));
-        assert_eq!(r.control, vec![ControlMode::Analytic; 6]);
+        assert_eq!(r.control, vec![ControlMode::Residual; 6]);
     }
 
     #[test]

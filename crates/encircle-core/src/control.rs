@@ -16,11 +16,10 @@ use crate::error::{EncircleError, Result};
 use crate::guidance::Command;
 
 /// What drives a pursuer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ControlMode {
     /// The guidance law alone; the action is ignored.
-    #[default]
     Analytic,
     /// `a = sat(a_law + action * residual_scale)`, action in [-1, 1].
     Residual,

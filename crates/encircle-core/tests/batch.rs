@@ -151,6 +151,36 @@ fn residual_and_direct_modes_apply_the_action() {
     assert_eq!(w.accel()[2], -0.25 * p.accel_max);
 }
 
+/// The default control mode is residual because a zero residual is the paper's law: a rollout
+/// of zeros must reproduce the analytic run bit for bit, over either residual base.
+#[test]
+fn zero_residual_is_the_analytic_law_bit_for_bit() {
+    let (envs, n, steps) = (8, 6, 3000);
+    let mut analytic = random_batch(envs, n, 1, SearchMethod::Auto, 5);
+    analytic.step(None, steps).unwrap();
+    for base in [ResidualBase::Saturated, ResidualBase::Demand] {
+        let scenario = Scenario::builtin("random-annulus")
+            .unwrap()
+            .with_num_pursuers(n)
+            .unwrap();
+        let config = BatchConfig {
+            threads: 1,
+            control: vec![ControlMode::Residual; n],
+            residual: Residual { scale: 10.0, base },
+            ..BatchConfig::analytic(envs, n, GuidanceParams::default())
+        };
+        let mut residual = BatchSim::new(config).unwrap();
+        for e in 0..envs {
+            residual.seed_env(e, 5, e as u64).unwrap();
+            residual.reset_env_from(e, &scenario).unwrap();
+        }
+        residual.step(Some(&vec![0.0; envs * n]), steps).unwrap();
+        for e in 0..envs {
+            assert_eq!(bits(&analytic, e), bits(&residual, e), "{base:?}, env {e}");
+        }
+    }
+}
+
 #[test]
 fn deactivated_pursuers_stop_and_vanish_from_neighbourhoods() {
     let mut sim = random_batch(1, 6, 1, SearchMethod::Auto, 1);
