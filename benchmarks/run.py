@@ -16,7 +16,7 @@ Sections (``--only`` takes a comma-separated subset):
   full step, the nearest-colliding query (brute force against grid), the brute/grid crossover
   for small n, and the swarm scaling (one environment, n = 10 ... 4000, each search method),
   with its plot (``benchmarks/swarm_scaling.png``);
-- ``parallel``: env-steps/s of the PettingZoo ParallelEnv (``encircle_v0.parallel_env``) for
+- ``parallel``: env-steps/s of the PettingZoo ParallelEnv (``encircle_v1.parallel_env``) for
   n = 4, 6, 8, 16 at decision_dt = dt and 0.25 s, against MPE2 ``simple_formation_v1`` and a
   PettingZoo ParallelEnv with no physics at all (the floor of the dict API);
 - ``sb3``: the share of SB3 PPO's ``learn`` wall-clock spent in ``EncircleVecEnv.step_wait``;
@@ -363,6 +363,7 @@ def batch_env_chunk(envs: int, n: int, threads: int, decision_dt: float) -> Chun
         dt=DT,
         decision_dt=decision_dt,
         threads=threads,
+        control="analytic",
         on_collision="penalize",  # constant work: nobody leaves the simulation
     )
     env.reset(seed=0)
@@ -534,7 +535,7 @@ def run_parallel(args: argparse.Namespace) -> dict[int, dict[str, float]]:
         simple_formation_v1 = None
         print("mpe2 is not installed (`pip install mpe2`): its column is n/a")
     print(
-        "encircle: encircle_v0.parallel_env(control='residual', on_collision='penalize'),\n"
+        "encircle: encircle_v1.parallel_env(control='residual', on_collision='penalize'),\n"
         "random actions in [-1, 1]; `dt`: decision_dt = dt = 0.01 s (one physics step per\n"
         "env-step), `0.25`: 25 physics steps per env-step. MPE2 simple_formation_v1:\n"
         "continuous actions, max_cycles 25, resets included. floor: no physics, five dicts.\n",
@@ -544,7 +545,7 @@ def run_parallel(args: argparse.Namespace) -> dict[int, dict[str, float]]:
     for n in PARALLEL_N:
         alts = {}
         for label, ddt in (("encircle_dt", DT), ("encircle_025", 0.25)):
-            env = encircle.encircle_v0.parallel_env(
+            env = encircle.encircle_v1.parallel_env(
                 n_pursuers=n, decision_dt=ddt, control="residual", on_collision="penalize"
             )
             alts[label] = timed(parallel_chunk(env, -1.0, (1,)), args.seconds)
@@ -695,8 +696,8 @@ def run_render(args: argparse.Namespace) -> dict[int, dict[str, float]]:
 
     out = {}
     for n in (6, 20):
-        env = encircle.encircle_v0.parallel_env(
-            n_pursuers=n, render_mode="rgb_array", on_collision="penalize"
+        env = encircle.encircle_v1.parallel_env(
+            n_pursuers=n, control="analytic", render_mode="rgb_array", on_collision="penalize"
         )
         env.reset(seed=0)
         assert env.render().shape == (700, 700, 3)

@@ -13,11 +13,11 @@ import argparse
 
 import numpy as np
 
-from encircle import encircle_v0
+from encircle import encircle_v1
 
 
 def rollout(control: str, seed: int, render_mode: str | None = None) -> dict[str, float]:
-    env = encircle_v0.parallel_env(control=control, render_mode=render_mode)
+    env = encircle_v1.parallel_env(control=control, render_mode=render_mode)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     total, steps, collisions = 0.0, 0, 0
@@ -48,7 +48,7 @@ def main() -> None:
     if args.gif:
         from encircle.recording import record_episode
 
-        env = encircle_v0.parallel_env(render_mode="rgb_array")
+        env = encircle_v1.parallel_env(control="analytic", render_mode="rgb_array")
         print(f"wrote {record_episode(env, args.gif, seed=args.seed)}")
 
 

@@ -25,7 +25,7 @@ def test_shapes_dtypes_and_persistent_buffers():
 
 
 def test_same_step_autoreset_keeps_the_last_observation():
-    env = encircle.BatchEnv(3, n_pursuers=2, decision_dt=0.5, max_time=2.0)
+    env = encircle.BatchEnv(3, n_pursuers=2, control="analytic", decision_dt=0.5, max_time=2.0)
     env.reset(seed=4)
     for _ in range(3):
         env.step(None)
@@ -41,7 +41,12 @@ def test_same_step_autoreset_keeps_the_last_observation():
 
 def test_disabled_autoreset_waits_for_reset_env():
     env = encircle.BatchEnv(
-        2, n_pursuers=2, decision_dt=0.5, max_time=1.0, autoreset_mode="disabled"
+        2,
+        n_pursuers=2,
+        control="analytic",
+        decision_dt=0.5,
+        max_time=1.0,
+        autoreset_mode="disabled",
     )
     env.reset(seed=0)
     env.step(None)
@@ -52,7 +57,8 @@ def test_disabled_autoreset_waits_for_reset_env():
 
 
 def test_environment_e_is_the_same_whatever_the_batch():
-    small, big = encircle.BatchEnv(2, threads=1), encircle.BatchEnv(7, threads=2)
+    small = encircle.BatchEnv(2, threads=1, control="analytic")
+    big = encircle.BatchEnv(7, threads=2, control="analytic")
     a, _ = small.reset(seed=9)
     b, _ = big.reset(seed=9)
     np.testing.assert_array_equal(a, b[:2])
@@ -108,7 +114,9 @@ def test_bad_input():
 
 def test_analytic_batch_matches_single_runs():
     """Each environment of an analytic batch is the engine's recorded run of its start."""
-    env = encircle.BatchEnv(3, scenario="random-annulus", decision_dt=0.01, max_time=1.0)
+    env = encircle.BatchEnv(
+        3, scenario="random-annulus", control="analytic", decision_dt=0.01, max_time=1.0
+    )
     env.reset(seed=2)
     starts = env.core.states().copy()
     for _ in range(50):

@@ -28,7 +28,7 @@ ENCOUNTER = encircle.Scenario.from_toml(
 
 def test_defaults_keywords_and_replace():
     c = EnvConfig()
-    assert c == EnvConfig() and c.control == "analytic" and c.n_pursuers is None
+    assert c == EnvConfig() and c.control == "residual" and c.n_pursuers is None
     d = c.replace(control="residual", proximity_weight=2.0)
     assert (d.control, d.proximity_weight, c.proximity_weight) == ("residual", 2.0, 0.0)
     assert d != c
@@ -63,7 +63,7 @@ def test_unknown_keywords_name_the_function_and_list_the_valid_ones():
         (lambda: EnvConfig(colision_radius=3.0), "EnvConfig()"),
         (lambda: EnvConfig().replace(colision_radius=3.0), "EnvConfig.replace()"),
         (lambda: encircle.BatchEnv(2, colision_radius=3.0), "BatchEnv()"),
-        (lambda: encircle.encircle_v0.parallel_env(colision_radius=3.0), "parallel_env()"),
+        (lambda: encircle.encircle_v1.parallel_env(colision_radius=3.0), "parallel_env()"),
     ]:
         with pytest.raises(UnknownKeywordError) as info:
             call()
@@ -220,7 +220,7 @@ def test_direct_saturation_is_reported_truthfully():
 
 
 def test_summaries_are_typed_and_keep_infinity():
-    env = encircle.BatchEnv(3, scenario="paper-six", decision_dt=1.0)
+    env = encircle.BatchEnv(3, scenario="paper-six", control="analytic", decision_dt=1.0)
     env.reset(seed=0)
     env.step(None)
     columns = env.summaries()
@@ -231,7 +231,7 @@ def test_summaries_are_typed_and_keep_infinity():
     far = encircle.Scenario.from_toml(
         "".join(f"[[pursuers]]\nx = {200.0 * i}\ny = 1000.0\nheading = 0.0\n" for i in range(17))
     )
-    env = encircle.BatchEnv(1, scenario=far, decision_dt=0.5)
+    env = encircle.BatchEnv(1, scenario=far, control="analytic", decision_dt=0.5)
     env.reset(seed=0)
     env.step(None)
     assert env.summary(0)["min_distance"] == float("inf")

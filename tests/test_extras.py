@@ -23,14 +23,22 @@ def _without(monkeypatch: pytest.MonkeyPatch, module: str, *reimported: str) -> 
 @pytest.mark.parametrize(
     ("module", "path", "extra"),
     [
-        ("pettingzoo", "encircle.encircle_v0", "env"),
-        ("gymnasium", "encircle.parallel_env", "env"),
+        ("pettingzoo", "encircle.encircle_v1", "env"),
+        ("gymnasium", "encircle.pettingzoo_env", "env"),
+        ("gymnasium", "encircle.gym_env", "env"),
         ("stable_baselines3", "encircle.sb3", "train"),
         ("matplotlib", "encircle.plotting", "plot"),
     ],
 )
 def test_import_names_the_extra(monkeypatch, module, path, extra) -> None:
-    _without(monkeypatch, module, path, "encircle.encircle_v0", "encircle.parallel_env")
+    _without(
+        monkeypatch,
+        module,
+        path,
+        "encircle.encircle_v1",
+        "encircle.pettingzoo_env",
+        "encircle.gym_env",
+    )
     with pytest.raises(MissingExtraError, match=rf"{path} needs {module}.*encircle\[{extra}\]"):
         importlib.import_module(path)
 

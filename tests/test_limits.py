@@ -93,10 +93,10 @@ def test_memory_limit_from_the_environment() -> None:
 
 def test_oversized_batches_are_refused(limit) -> None:
     pytest.importorskip("pettingzoo")
-    from encircle import encircle_v0
+    from encircle import encircle_v1
 
     with pytest.raises(ex.ResourceError, match="2305843009213693952 pursuers"):
-        encircle_v0.parallel_env(n_pursuers=2**61)
+        encircle_v1.parallel_env(n_pursuers=2**61)
     with pytest.raises(ex.ResourceError, match="4611686018427387904 environments"):
         encircle._native.EnvBatch(2**62)
     limit(4 << 30)

@@ -83,7 +83,7 @@ def test_filter_names_are_checked_once_and_off_is_none():
         EnvConfig.from_toml('safety_filter = "qp"')
     for env in (
         lambda: encircle.BatchEnv(1, safety_filter="qp"),
-        lambda: encircle.encircle_v0.parallel_env(safety_filter="qp"),
+        lambda: encircle.encircle_v1.parallel_env(safety_filter="qp"),
     ):
         with pytest.raises(UnknownOptionError, match="worst-case"):
             env()
@@ -111,7 +111,7 @@ def test_the_vector_env_and_the_parallel_env_take_the_filter():
     env.reset(seed=0)
     env.step(np.zeros((2, 3)))
     assert env.summary(0)["filter_intervention_rate"] > 0.0
-    par = encircle.encircle_v0.parallel_env(scenario=HEAD_ON, safety_filter="worst-case")
+    par = encircle.encircle_v1.parallel_env(scenario=HEAD_ON, safety_filter="worst-case")
     assert par.unwrapped.config.safety_filter == "worst-case"
     from encircle.sb3 import EncircleVecEnv
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from encircle import _native
+from encircle.actions import IgnoredActions
 from encircle.config import EnvConfig, env_config
 from encircle.spaces import action_space, observation_space
 
@@ -48,6 +49,7 @@ class BatchEnv:
         self._core = _native.EnvBatch(
             num_envs, config, threads=threads, autoreset_mode=autoreset_mode
         )
+        self._ignored = IgnoredActions(self._core.control)
         self.metadata = {"autoreset_mode": self._core.autoreset_mode}
         self.num_envs = num_envs
         self.n_pursuers = self._core.n_pursuers
@@ -80,6 +82,7 @@ class BatchEnv:
             actions = np.asarray(actions)
             if actions.ndim == 3 and actions.shape[2] == 1:
                 actions = actions[..., 0]
+            self._ignored.check(actions)
         self._core.step(actions)
         c = self._core
         return c.obs, c.rewards, c.terminated, c.truncated, self._infos()

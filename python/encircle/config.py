@@ -1,6 +1,6 @@
 """The environment's configuration: :class:`EnvConfig` and how keywords reach it.
 
-Every environment class (``encircle_v0.parallel_env``, :class:`encircle.BatchEnv`,
+Every environment class (``encircle_v1.parallel_env``, :class:`encircle.BatchEnv`,
 :class:`encircle.sb3.EncircleVecEnv`), training and evaluation take ``config=EnvConfig(...)``,
 the same keywords, or both (the keywords then change the given configuration). The schema,
 its defaults, units and rules live once, in the engine; ``EnvConfig.fields()`` lists them.

@@ -1,7 +1,7 @@
-"""``encircle_v0``: the PettingZoo entry points (see :mod:`encircle.parallel_env` for the docs).
+"""``encircle_v1``: the PettingZoo entry points (the page: ``help(encircle.parallel_env)``).
 
->>> from encircle import encircle_v0
->>> env = encircle_v0.parallel_env(n_pursuers=4, control="residual")
+>>> from encircle import encircle_v1
+>>> env = encircle_v1.parallel_env(n_pursuers=4)
 >>> observations, infos = env.reset(seed=0)
 >>> sorted(observations)[:2]
 ['pursuer_0', 'pursuer_1']
@@ -13,11 +13,11 @@ from typing import Any
 
 from encircle.extras import needed
 
-with needed("encircle.encircle_v0"):
+with needed("encircle.encircle_v1"):
     from pettingzoo.utils.conversions import parallel_to_aec
 
-from encircle import parallel_env as _page
-from encircle.parallel_env import EncircleParallelEnv
+from encircle.env_page import page
+from encircle.pettingzoo_env import EncircleParallelEnv
 
 __all__ = ["EncircleParallelEnv", "env", "parallel_env"]
 
@@ -32,6 +32,4 @@ def env(**config: Any) -> Any:
     return parallel_to_aec(parallel_env(**config))
 
 
-# The environment page (spaces, observation, reward, arguments) is one text, shown by
-# help(encircle_v0.parallel_env).
-parallel_env.__doc__ = _page.__doc__
+parallel_env.__doc__ = page()

@@ -3,7 +3,8 @@
 Every error of the engine is an :class:`EncircleError`. Bad configuration or input is a
 :class:`ConfigError`, which is also a :class:`ValueError`, so generic ``except ValueError``
 handlers keep working; its subclasses say what kind of input was wrong. A Rust panic (always a
-bug) arrives as :class:`InternalError`, never as pyo3's ``PanicException``.
+bug) arrives as :class:`InternalError`, never as pyo3's ``PanicException``. Warnings are
+:class:`EncircleWarning`, a ``UserWarning``.
 """
 
 from __future__ import annotations
@@ -12,10 +13,13 @@ __all__ = [
     "ActionError",
     "ConfigError",
     "EncircleError",
+    "EncircleWarning",
+    "IgnoredActionWarning",
     "InternalError",
     "NonFiniteError",
     "OutputError",
     "PolicyError",
+    "RenderWarning",
     "ResourceError",
     "ScenarioError",
     "ShapeError",
@@ -75,3 +79,16 @@ class InternalError(EncircleError, RuntimeError):
 class OutputError(ConfigError):
     """An output path cannot be used: it is a symlink, or it exists and overwriting was not
     asked for (see :mod:`encircle.atomic`)."""
+
+
+class EncircleWarning(UserWarning):
+    """Base class of every warning issued by encircle."""
+
+
+class IgnoredActionWarning(EncircleWarning):
+    """Non-zero actions reached pursuers under ``control="analytic"``, which ignore them (issued
+    once per environment)."""
+
+
+class RenderWarning(EncircleWarning):
+    """``render_mode="human"`` cannot show anything (a non-interactive matplotlib backend)."""

@@ -1,95 +1,25 @@
-"""The encircle PettingZoo ParallelEnv (``encircle_v0``).
-
-n constant-speed unicycle pursuers (40 m/s by default) must settle on a circle of radius r_d
-(100 m) about a stationary target without colliding. Each pursuer is driven by the analytic
-sliding-mode law of Ranjan, Sinha & Cao (2024), by that law plus a learned residual
-acceleration, or by a learned acceleration alone. The physics, the law, the observations and
-the rewards are computed in Rust (``encircle._native.EnvBatch``); this class arranges calls.
-
-| Import | ``from encircle import encircle_v0`` |
-|---|---|
-| Actions | Continuous |
-| Parallel API | Yes |
-| Manual control | No |
-| Agents | ``agents = ["pursuer_0", ..., "pursuer_{n-1}"]`` |
-| Agents count | n (default 6, or the scenario's) |
-| Action shape | (1,) |
-| Action values | Box(-1, 1, (1,), float32) |
-| Observation shape | (8 + 5 k,), k = ``neighbours`` (default 4: 28) |
-| Observation values | Box(-inf, inf, float32), normalised |
-
-**Control modes** (``control``, one for all pursuers or a list, one per pursuer):
-
-- ``"analytic"``: the law drives the pursuer; its action is ignored and may be omitted;
-- ``"residual"``: a = sat(a_law + action * residual_scale), ``residual_scale`` in m/s^2;
-- ``"direct"``: a = action * accel_max.
-
-The law is evaluated at every physics step ``dt``; a learned action is held for ``decision_dt``.
-
-**Observation** of pursuer i, relative information only, as the paper's law uses. The
-neighbour block m = 0..k-1 lists the m-th nearest pursuer within r_s in pursuer i's own frame
-(x ahead, y to the left; dchi its heading minus i's), nearest first, mask 0 beyond the count:
-local traffic beyond the one pursuer the law watches.
-
-| index | meaning | why |
-|---|---|---|
-| 0 | e_i / r_d, range error | how far from the circle |
-| 1-2 | cos sigma_i, sin sigma_i, bearing to the target | direction without the wrap at +-pi |
-| 3 | 1 if a nearest colliding pursuer exists, else 0 | the law's delta_i |
-| 4 | d_ij / r_s to it | its radial separation |
-| 5 | psi_ij / pi to it | its angular spacing |
-| 6 | r_ij / r_s to it | its distance |
-| 7 | a_law / a_max | the law's command, which a residual corrects |
-| 8+5m .. 12+5m | m-th neighbour: mask, x/r_s, y/r_s, cos dchi, sin dchi | local traffic |
-
-**Reward** per pursuer and decision (the engine's ``reward`` module, one term each):
-``range_weight * (1 - min(|e_i| / r_d, 1)) - collision_penalty * collided
-- effort_weight * mean((a_i / a_max)^2) - proximity_weight * max(0, 1 - d_i / proximity_radius)^2``
-with d_i the pursuer's closest approach to any other during the decision. The range term is
-positive, so an early exit by collision never pays; the near-miss term is off by default.
-
-**Episode end.** Truncation after ``max_time`` seconds. A collision is any pair closer than
-``collision_radius`` (closest approach inside each physics step included); ``on_collision``
-decides: ``"terminate"`` the colliding pursuers (they leave ``agents`` and the simulation),
-``"end"`` the episode for everyone, or ``"penalize"`` only.
-
-**Arguments** (keyword-only): ``render_mode`` (None, "rgb_array" or "human"), ``config`` (an
-``encircle.EnvConfig``), and the keywords of ``EnvConfig``, which change ``config``; unknown
-keywords are errors that list these. ``None`` for a keyword means its default.
-
-{ARGUMENTS}
-
-**Infos** per pursuer: ``law_accel`` and ``accel`` [m/s^2] (last physics step), ``saturated``
-(the bound a_max limited the controller in the last physics step), ``collided``,
-``min_distance`` [m] (closest approach during the decision; inf when no pair came near).
-
-**Version history**
-
-- v0: initial release. Since encircle 0.2 configured through ``EnvConfig`` (the same keywords),
-  with the near-miss term computed (earlier releases accepted ``proximity_weight`` and ignored
-  it), a ``saturated`` info, and ``min_distance`` inf when no pair came near.
-"""
+"""The encircle PettingZoo ParallelEnv (``encircle_v1``): the page is
+:func:`encircle.env_page.page`, shown by ``help(encircle.parallel_env)``."""
 
 from __future__ import annotations
 
-import functools
+import warnings
 from typing import Any
 
 import numpy as np
 
 from encircle.extras import needed
 
-with needed("encircle.parallel_env"):
+with needed("encircle.pettingzoo_env"):
     from gymnasium import spaces
     from gymnasium.utils import EzPickle
     from pettingzoo import ParallelEnv
 
 from encircle import _native
-from encircle.config import EnvConfig, env_config, fields_table
-from encircle.exceptions import ActionError
-from encircle.spaces import action_space, observation_space
-
-__doc__ = __doc__.replace("{ARGUMENTS}", fields_table())
+from encircle.actions import IgnoredActions
+from encircle.config import EnvConfig, env_config
+from encircle.exceptions import ActionError, RenderWarning
+from encircle.spaces import action_space, observation_space, state_space
 
 __all__ = ["EncircleParallelEnv"]
 
@@ -97,10 +27,10 @@ RENDER_FPS = 20
 
 
 class EncircleParallelEnv(ParallelEnv, EzPickle):
-    """See the module docstring for spaces, reward, termination and arguments."""
+    """See ``help(encircle.parallel_env)`` for spaces, reward, termination and arguments."""
 
     metadata = {  # noqa: RUF012 - PettingZoo reads this class attribute
-        "name": "encircle_v0",
+        "name": "encircle_v1",
         "render_modes": ["human", "rgb_array"],
         "render_fps": RENDER_FPS,
         "is_parallelizable": True,
@@ -124,18 +54,22 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
         self.agents: list[str] = []
         self._needs_action = [mode != "analytic" for mode in self._core.control]
+        self._ignored = IgnoredActions(self._core.control)
         self._actions = np.zeros((1, n))
+        space = observation_space(self._core.obs_dim)
+        self.observation_spaces = dict.fromkeys(self.possible_agents, space)
+        self.action_spaces = dict.fromkeys(self.possible_agents, action_space())
+        self.state_space = state_space(n)
         self._renderer: Any = None
         self._extent = 3.0 * self._core.params.radius
         self._window: Any = None
+        self._warned_backend = False
 
-    @functools.cache  # noqa: B019 - the same object for every call, as the API requires
     def observation_space(self, agent: str) -> spaces.Box:
-        return observation_space(self._core.obs_dim)
+        return self.observation_spaces[agent]
 
-    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
-        return action_space()
+        return self.action_spaces[agent]
 
     @property
     def core(self) -> _native.EnvBatch:
@@ -163,11 +97,29 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
             self._renderer.reset()
         obs = self._core.obs[0].copy()
         observations = {a: obs[i] for a, i in self._index.items()}
-        return observations, {a: {} for a in self.agents}
+        # The step infos' keys, at the episode's start: nothing applied, nobody near yet.
+        law = self._core.law_accel[0].tolist()
+        infos = {
+            a: {
+                "law_accel": law[i],
+                "accel": 0.0,
+                "saturated": False,
+                "collided": False,
+                "min_distance": float("inf"),
+            }
+            for a, i in self._index.items()
+        }
+        return observations, infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
-            raise ActionError("step() called on a finished episode: call reset() first")
+            # As PettingZoo's converted environments do (SuperSuit's black_death_v3 relies on
+            # it); an action means the caller missed the episode's end.
+            if any(a is not None for a in actions.values()):
+                raise ActionError(
+                    f"actions for {sorted(actions)} on a finished episode: call reset() first"
+                )
+            return {}, {}, {}, {}, {}
         self._actions.fill(0.0)
         live = set(self.agents)
         for agent, action in actions.items():
@@ -192,6 +144,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         ]
         if missing:
             raise ActionError(f"no action for {missing}: pursuers under learned control need one")
+        self._ignored.check(self._actions)
         self._core.step(self._actions)
 
         core = self._core
@@ -227,7 +180,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
 
     def state(self) -> np.ndarray:
         """Global state for centralised critics: [x, y, cos chi, sin chi] of every pursuer,
-        positions relative to the target over r_d (float32, shape (4 n,))."""
+        positions relative to the target over r_d (float32, shape (4 n,), in ``state_space``)."""
         states = self._core.states()[0]
         tx, ty = self._core.target(0)
         radius = self._core.params.radius
@@ -272,11 +225,22 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         )
 
     def _show(self, frame: np.ndarray) -> None:
-        """Shows the frame in a matplotlib window; a no-op on non-interactive backends."""
+        """Shows the frame in a matplotlib window; on a non-interactive backend warns once
+        (:class:`encircle.RenderWarning`) and shows nothing."""
         import matplotlib
         import matplotlib.pyplot as plt
 
-        if not matplotlib.get_backend().lower().startswith(("qt", "tk", "gtk", "wx", "macosx")):
+        backend = matplotlib.get_backend()
+        if not backend.lower().startswith(("qt", "tk", "gtk", "wx", "macosx")):
+            if not self._warned_backend:
+                self._warned_backend = True
+                warnings.warn(
+                    f'render_mode="human" shows nothing on the non-interactive matplotlib '
+                    f"backend {backend!r}: select an interactive one (e.g. MPLBACKEND=TkAgg) "
+                    f'or use render_mode="rgb_array"',
+                    RenderWarning,
+                    stacklevel=3,
+                )
             return
         if self._window is None:
             _fig, ax = plt.subplots()

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from encircle.parallel_env import EncircleParallelEnv
+from encircle.pettingzoo_env import EncircleParallelEnv
 from encircle.video import save_video
 
 __all__ = ["record_episode"]

@@ -27,6 +27,7 @@ with needed("encircle.sb3"):
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from encircle import _native
+from encircle.actions import IgnoredActions
 from encircle.config import EnvConfig, env_config
 from encircle.exceptions import UnknownOptionError
 from encircle.spaces import action_space, observation_space
@@ -36,7 +37,7 @@ __all__ = ["EncircleVecEnv"]
 
 class EncircleVecEnv(VecEnv):
     """``EncircleVecEnv(num_envs, config=None, *, render_mode=None, threads=None, **changes)``:
-    an :class:`encircle.EnvConfig` and its keywords, as for ``encircle_v0.parallel_env``;
+    an :class:`encircle.EnvConfig` and its keywords, as for ``encircle_v1.parallel_env``;
     ``threads`` as for :class:`encircle.BatchEnv`. Autoreset is always same-step (as SB3
     expects). ``render_mode`` is None or "rgb_array" (SB3 shows "rgb_array" frames itself for
     ``render("human")``)."""
@@ -60,6 +61,7 @@ class EncircleVecEnv(VecEnv):
         config = env_config("EncircleVecEnv", config, changes)
         self._core = _native.EnvBatch(num_envs, config, threads=threads, autoreset_mode="same-step")
         self.n_pursuers = self._core.n_pursuers
+        self._ignored = IgnoredActions(self._core.control)
         self.render_mode = render_mode  # read by VecEnv.__init__
         super().__init__(
             num_envs * self.n_pursuers,
@@ -93,6 +95,7 @@ class EncircleVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions, dtype=np.float64).reshape(-1, self.n_pursuers)
+        self._ignored.check(self._actions)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         core = self._core

@@ -1,0 +1,176 @@
+"""The environment page: one text, shown by ``help(encircle.parallel_env)`` and committed as
+``docs/environment.md``. Its argument table is generated from the one schema
+(``EnvConfig.fields()``), so the page cannot drift from the defaults.
+
+Regenerate the committed file with ``python -m encircle.env_page docs/environment.md``
+(``tests/test_env_page.py`` fails while it is out of date).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from encircle.config import fields_table
+
+__all__ = ["page"]
+
+_PAGE = """\
+# The encircle environment (`encircle_v1`)
+
+n constant-speed unicycle pursuers (40 m/s by default) must settle on a circle of radius r_d
+(100 m) about a stationary target without colliding. Each pursuer is driven by the analytic
+sliding-mode law of Ranjan, Sinha & Cao (2024), by that law plus a learned residual
+acceleration, or by a learned acceleration alone. The physics, the law, the observations and
+the rewards are computed in Rust (`encircle._native.EnvBatch`); the Python classes arrange calls.
+
+| Import | `from encircle import encircle_v1` (or `encircle.parallel_env`) |
+|---|---|
+| Actions | Continuous |
+| Parallel API | Yes |
+| Manual control | No |
+| Agents | `agents = ["pursuer_0", ..., "pursuer_{n-1}"]` |
+| Agents count | n (default 6, or the scenario's) |
+| Action shape | (1,) |
+| Action values | Box(-1, 1, (1,), float32) |
+| Observation shape | (8 + 5 k,), k = `neighbours` (default 4: 28) |
+| Observation values | Box(-inf, inf, float32), normalised |
+| State shape | (4 n,): `state()`, `state_space` |
+
+The same environment is offered as
+
+- `encircle.parallel_env(...)` / `encircle_v1.parallel_env(...)`: a PettingZoo `ParallelEnv`;
+  `encircle_v1.env(...)` is its AEC form;
+- `gymnasium.make("encircle/Encircle-v0", ...)` (registered by `import encircle`): one
+  learning pursuer (`learner`, default 0) and the others under the law, a single-agent
+  `gymnasium.Env` whose observation and action are that pursuer's;
+- `encircle.BatchEnv(E, ...)`: E environments stepped in one call on (E, n, ...) arrays;
+- `encircle.sb3.EncircleVecEnv(E, ...)`: a stable-baselines3 `VecEnv` of E x n slots.
+
+`BatchEnv` is not a `gymnasium.vector.VectorEnv`, because the semantics differ: a VectorEnv's
+sub-environment has one reward, one `terminated` and one `truncated` per step and restarts
+when that one flag is set, while a `BatchEnv` environment has n of each ((E, n) arrays), its
+pursuers finish at different steps, and it restarts only when all have finished. Taking each
+environment as one sub-environment would need an episode-end flag that none of n agents
+carries; taking each pursuer as one (as `EncircleVecEnv` does for SB3) would need slots that
+are done before their sub-environment restarts, which the VectorEnv autoreset contract does not
+allow. `gymnasium.make_vec("encircle/Encircle-v0", num_envs=E)` is the Gymnasium vector
+environment of the single-agent form.
+
+**Control modes** (`control`, one for all pursuers or a list, one per pursuer):
+
+- `"residual"` (the default): a = sat(a_law + action * residual_scale), `residual_scale` in
+  m/s^2. A zero action is exactly the paper's law (bit for bit), so a rollout of zeros
+  reproduces the paper;
+- `"direct"`: a = action * accel_max;
+- `"analytic"`: the law drives the pursuer and its action is ignored; it may be omitted, and a
+  non-zero action raises `encircle.IgnoredActionWarning` once per environment.
+
+The law is evaluated at every physics step `dt`; a learned action is held for `decision_dt`.
+Pursuers under `"residual"` or `"direct"` need an action at every step.
+
+**Observation** of pursuer i, relative information only, as the paper's law uses. The
+neighbour block m = 0..k-1 lists the m-th nearest pursuer within r_s in pursuer i's own frame
+(x ahead, y to the left; dchi its heading minus i's), nearest first, mask 0 beyond the count:
+local traffic beyond the one pursuer the law watches.
+
+| index | meaning | why |
+|---|---|---|
+| 0 | e_i / r_d, range error | how far from the circle |
+| 1-2 | cos sigma_i, sin sigma_i, bearing to the target | direction without the wrap at +-pi |
+| 3 | 1 if a nearest colliding pursuer exists, else 0 | the law's delta_i |
+| 4 | d_ij / r_s to it | its radial separation |
+| 5 | psi_ij / pi to it | its angular spacing |
+| 6 | r_ij / r_s to it | its distance |
+| 7 | a_law / a_max | the law's command, which a residual corrects |
+| 8+5m .. 12+5m | m-th neighbour: mask, x/r_s, y/r_s, cos dchi, sin dchi | local traffic |
+
+**State** (`state()`, for centralised critics): [x, y, cos chi, sin chi] of every pursuer,
+positions relative to the target over r_d, float32, in `state_space` = Box(-inf, inf, (4 n,)).
+
+**Reward** per pursuer and decision (the engine's `reward` module, one term each):
+`range_weight * (1 - min(|e_i| / r_d, 1)) - collision_penalty * collided
+- effort_weight * mean((a_i / a_max)^2) - proximity_weight * max(0, 1 - d_i / proximity_radius)^2`
+with d_i the pursuer's closest approach to any other during the decision. The range term is
+positive, so an early exit by collision never pays; the near-miss term is off by default.
+
+**Episode end.** Truncation after `max_time` seconds. A collision is any pair closer than
+`collision_radius` (closest approach inside each physics step included); `on_collision`
+decides: `"terminate"` the colliding pursuers (they leave `agents` and the simulation),
+`"end"` the episode for everyone, or `"penalize"` only. Stepping a finished episode (no agents
+left) with no actions returns five empty dicts, as PettingZoo's converted environments do;
+actions for finished agents are an `ActionError`.
+
+**With SuperSuit** (tested in `tests/test_supersuit.py`; SuperSuit 3.11):
+
+| `on_collision` | `to_vec_env` alone | `black_death_v3`, then `to_vec_env` | `EncircleVecEnv` |
+|---|---|---|---|
+| `"terminate"` (default) | fails: agents leave mid-episode | works | works (its own black death) |
+| `"end"` | works | works | works |
+| `"penalize"` | works | works | works |
+
+(`to_vec_env` is SuperSuit's `pettingzoo_env_to_vec_env_v1`, `EncircleVecEnv` is
+`encircle.sb3.EncircleVecEnv`.)
+
+SuperSuit 3.11's `black_death_v3` reports an episode done only when every agent is terminated
+*and* truncated (fixed upstream in SuperSuit PR 265, not yet released), so through it an
+episode ends one step late: after its last real step comes one step of zero observations and
+zero rewards, reported as terminated (never as a time-limit truncation, so PPO does not
+bootstrap there). `EncircleVecEnv` ends episodes on time and reports truncation, and is faster.
+The recipe of PettingZoo's SB3 tutorial:
+
+```python
+import supersuit as ss
+from stable_baselines3 import PPO
+import encircle
+
+env = ss.black_death_v3(encircle.parallel_env())
+env = ss.pettingzoo_env_to_vec_env_v1(env)
+env = ss.concat_vec_envs_v1(env, 4, num_cpus=1, base_class="stable_baselines3")
+PPO("MlpPolicy", env).learn(100_000)  # no seed=: SuperSuit's SB3 wrapper has no seed()
+```
+
+**Arguments** (keyword-only): `render_mode` (None, "rgb_array" or "human"; "human" needs an
+interactive matplotlib backend and warns `encircle.RenderWarning` once on another), `config` (an
+`encircle.EnvConfig`), and the keywords of `EnvConfig`, which change `config`; unknown keywords
+are errors that list these. `None` for a keyword means its default. The single-agent Gymnasium
+environment also takes `learner` (the index of the learning pursuer, default 0).
+
+{ARGUMENTS}
+
+**Infos** per pursuer, at reset and at every step (the same keys): `law_accel` and `accel`
+[m/s^2] (last physics step; at reset the law's command at the start and 0), `saturated` (the
+bound a_max limited the controller in the last physics step), `collided`, `min_distance` [m]
+(closest approach during the decision; inf when no pair came near, and at reset).
+
+**Version history**
+
+- v1 (encircle 0.3): `control` defaults to `"residual"` (was `"analytic"`, under which a
+  learner's actions were silently ignored): a zero action is still the paper's law, but every
+  pursuer now needs an action. Reset infos carry the step infos' keys; `state_space`,
+  `observation_spaces` and `action_spaces`; stepping a finished episode with no actions returns
+  empty dicts (SuperSuit's `black_death_v3` does that). Spaces, observations and rewards are
+  those of v0.
+- v0: initial release. Since encircle 0.2 configured through `EnvConfig` (the same keywords),
+  with the near-miss term computed (earlier releases accepted `proximity_weight` and ignored
+  it), a `saturated` info, and `min_distance` inf when no pair came near.
+"""
+
+
+def page() -> str:
+    """The environment page in markdown, with the schema's argument table."""
+    return _PAGE.replace("{ARGUMENTS}", fields_table())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m encircle.env_page [PATH]``: writes the page to PATH (default stdout)."""
+    args = sys.argv[1:] if argv is None else argv
+    if args:
+        Path(args[0]).write_text(page(), encoding="utf-8")
+    else:
+        sys.stdout.write(page())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
