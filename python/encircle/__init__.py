@@ -8,9 +8,15 @@ Rust; this package converts types and arranges calls. Units are SI, angles in ra
 >>> traj = encircle.Scenario("paper-join").run(duration=1.0)
 >>> traj.states.shape
 (101, 6, 3)
+
+The environments (``pip install "encircle[env]"``): ``encircle.parallel_env()`` (PettingZoo;
+``help(encircle.parallel_env)`` is the environment page), ``gymnasium.make("encircle/Encircle-v0")``
+(one learning pursuer), ``encircle.BatchEnv`` and ``encircle.sb3.EncircleVecEnv``.
 """
 
 from __future__ import annotations
+
+import importlib.util
 
 from encircle._native import (
     EnvConfig,
@@ -28,10 +34,13 @@ from encircle.exceptions import (
     ActionError,
     ConfigError,
     EncircleError,
+    EncircleWarning,
+    IgnoredActionWarning,
     InternalError,
     NonFiniteError,
     OutputError,
     PolicyError,
+    RenderWarning,
     ResourceError,
     ScenarioError,
     ShapeError,
@@ -44,12 +53,15 @@ __all__ = [
     "BatchEnv",
     "ConfigError",
     "EncircleError",
+    "EncircleWarning",
     "EnvConfig",
     "GuidanceParams",
+    "IgnoredActionWarning",
     "InternalError",
     "NonFiniteError",
     "OutputError",
     "PolicyError",
+    "RenderWarning",
     "ResourceError",
     "Scenario",
     "ScenarioError",
@@ -58,10 +70,11 @@ __all__ = [
     "UnknownKeywordError",
     "UnknownOptionError",
     "__version__",
-    "encircle_v0",
+    "encircle_v1",
     "guidance_accel",
     "memory_limit",
     "nearest_colliding",
+    "parallel_env",
     "set_memory_limit",
     "simulate",
 ]
@@ -70,10 +83,24 @@ __all__ = [
 def __getattr__(name: str) -> object:
     # The environments need gymnasium and pettingzoo (the `env` extra); import them on first use
     # so that the engine works without them.
-    import importlib
-
-    if name == "encircle_v0":
-        return importlib.import_module("encircle.encircle_v0")
+    if name == "encircle_v1":
+        return importlib.import_module("encircle.encircle_v1")
+    if name == "parallel_env":
+        return importlib.import_module("encircle.encircle_v1").parallel_env
     if name == "BatchEnv":
         return importlib.import_module("encircle.batch_env").BatchEnv
     raise AttributeError(f"module 'encircle' has no attribute {name!r}")
+
+
+def _register_gymnasium() -> None:
+    # By the entry-point string, so that gymnasium.make, not this import, loads the environment
+    # and pettingzoo; without the `env` extra there is nothing to register.
+    if importlib.util.find_spec("gymnasium") is None:
+        return
+    from gymnasium.envs.registration import register, registry
+
+    if "encircle/Encircle-v0" not in registry:
+        register(id="encircle/Encircle-v0", entry_point="encircle.gym_env:EncircleGymEnv")
+
+
+_register_gymnasium()

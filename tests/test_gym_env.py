@@ -1,0 +1,103 @@
+"""The single-agent Gymnasium environment: registration on ``import encircle``, gymnasium's
+checker (warnings are errors here), the learner acting among pursuers under the law, bad
+input, and vectorisation by gymnasium."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from encircle.exceptions import ConfigError, RenderWarning
+from encircle.gym_env import EncircleGymEnv
+
+ID = "encircle/Encircle-v0"
+
+
+def test_make_and_check_env_without_a_warning():
+    env = gymnasium.make(ID, n_pursuers=4, max_time=5.0, render_mode="rgb_array")
+    assert isinstance(env.unwrapped, EncircleGymEnv)
+    # The passive checker that make() wraps around the env runs on the first reset and step.
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs) and "law_accel" in info
+    env.step(env.action_space.sample())
+    check_env(env.unwrapped, skip_render_check=True)
+    direct = gymnasium.make(ID, n_pursuers=3, control="direct", learner=2, max_time=3.0)
+    check_env(direct.unwrapped, skip_render_check=True)
+    # The render check also makes the env in each declared mode: "human" on this headless
+    # backend gives the RenderWarning it is designed to give (test_first_use), and nothing else.
+    with pytest.warns(RenderWarning) as caught:
+        check_env(env.unwrapped)
+    assert {type(w.message) for w in caught} == {RenderWarning}
+    assert env.render().shape == (700, 700, 3)
+    env.close()
+
+
+def test_the_learner_acts_and_the_others_follow_the_law():
+    # One physics step per decision: the others apply the law's command at the start.
+    env = gymnasium.make(ID, n_pursuers=3, control="direct", learner=1, decision_dt=0.01)
+    env = env.unwrapped
+    assert env.config.control == ["analytic", "direct", "analytic"]
+    env.reset(seed=4)
+    core = env.parallel_env.core
+    law = core.law_accel[0].copy()
+    _obs, reward, terminated, truncated, info = env.step(np.array([0.5], dtype=np.float32))
+    assert info["accel"] == pytest.approx(0.5 * 50.0) and isinstance(reward, float)
+    assert not terminated and not truncated
+    np.testing.assert_array_equal(core.accel[0][[0, 2]], law[[0, 2]])
+    assert core.accel[0][1] != law[1]
+
+
+def test_episode_ends_are_the_learners():
+    env = EncircleGymEnv(n_pursuers=2, decision_dt=0.5, max_time=2.0)
+    env.reset(seed=1)
+    ends = [env.step(np.zeros(1, dtype=np.float32))[2:4] for _ in range(4)]
+    assert ends == [(False, False)] * 3 + [(False, True)]
+    # Same seed, same episode.
+    first, _ = env.reset(seed=9)
+    again, _ = env.reset(seed=9)
+    np.testing.assert_array_equal(first, again)
+
+
+def test_bad_arguments():
+    with pytest.raises(ConfigError, match=r"`learner` = 6 .*\[0, 6\)"):
+        EncircleGymEnv(learner=6)
+    with pytest.raises(ConfigError, match="`learner`"):
+        EncircleGymEnv(learner=True)
+    with pytest.raises(ConfigError, match=r"`control`.*list"):
+        EncircleGymEnv(n_pursuers=2, control=["residual", "direct"])
+    with pytest.raises(ConfigError, match="'analytic' leaves the learner"):
+        EncircleGymEnv(control="analytic")
+    with pytest.raises(TypeError, match=r"gymnasium\.make\(\) got an unknown keyword"):
+        gymnasium.make(ID, n_agents=3)
+
+
+def test_make_vec():
+    envs = gymnasium.make_vec(ID, num_envs=2, vectorization_mode="sync", n_pursuers=3)
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (2, 28)
+    obs, rewards, *_ = envs.step(np.zeros((2, 1), dtype=np.float32))
+    assert obs.shape == (2, 28) and rewards.shape == (2,)
+    envs.close()
+
+
+def _python(code: str) -> str:
+    return subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True
+    ).stdout
+
+
+def test_registration_is_cheap_and_optional():
+    # import encircle registers the id without importing the environment or pettingzoo ...
+    loaded = _python(
+        "import sys, encircle, gymnasium\n"
+        f"assert {ID!r} in gymnasium.registry\n"
+        "print(sorted(m for m in ('pettingzoo', 'encircle.gym_env') if m in sys.modules))"
+    )
+    assert loaded.strip() == "[]"
+    # ... and works without gymnasium (the env extra) installed.
+    _python("import sys\nsys.modules['gymnasium'] = None\nimport encircle")
