@@ -92,12 +92,20 @@ def _python(code: str) -> str:
 
 
 def test_registration_is_cheap_and_optional():
-    # import encircle registers the id without importing the environment or pettingzoo ...
+    # import encircle imports neither gymnasium nor the environment nor pettingzoo; the id is
+    # registered once gymnasium is imported, after encircle or before it ...
+    heavy = "('gymnasium', 'pettingzoo', 'encircle.gym_env')"
     loaded = _python(
-        "import sys, encircle, gymnasium\n"
+        "import sys, encircle\n"
+        f"print([m for m in {heavy} if m in sys.modules])\n"
+        "import gymnasium\n"
         f"assert {ID!r} in gymnasium.registry\n"
-        "print(sorted(m for m in ('pettingzoo', 'encircle.gym_env') if m in sys.modules))"
+        f"print([m for m in {heavy} if m in sys.modules])"
     )
-    assert loaded.strip() == "[]"
-    # ... and works without gymnasium (the env extra) installed.
-    _python("import sys\nsys.modules['gymnasium'] = None\nimport encircle")
+    assert loaded.split("\n")[:2] == ["[]", "['gymnasium']"]
+    _python(f"import gymnasium, encircle\nassert {ID!r} in gymnasium.registry")
+    # ... and encircle works without gymnasium (the env extra) installed.
+    _python(
+        "import sys\nsys.modules['gymnasium'] = None\n"
+        "import encircle\nencircle.Scenario('paper-six').run(duration=0.1)"
+    )

@@ -16,7 +16,11 @@ The environments (``pip install "encircle[env]"``): ``encircle.parallel_env()`` 
 
 from __future__ import annotations
 
+import importlib.abc
 import importlib.util
+import sys
+import types
+from typing import Any
 
 from encircle._native import (
     EnvConfig,
@@ -92,15 +96,41 @@ def __getattr__(name: str) -> object:
     raise AttributeError(f"module 'encircle' has no attribute {name!r}")
 
 
-def _register_gymnasium() -> None:
+_GYMNASIUM_ID = "encircle/Encircle-v0"
+
+
+def _register(registration: Any) -> None:
     # By the entry-point string, so that gymnasium.make, not this import, loads the environment
-    # and pettingzoo; without the `env` extra there is nothing to register.
-    if importlib.util.find_spec("gymnasium") is None:
-        return
-    from gymnasium.envs.registration import register, registry
-
-    if "encircle/Encircle-v0" not in registry:
-        register(id="encircle/Encircle-v0", entry_point="encircle.gym_env:EncircleGymEnv")
+    # and pettingzoo.
+    if _GYMNASIUM_ID not in registration.registry:
+        registration.register(id=_GYMNASIUM_ID, entry_point="encircle.gym_env:EncircleGymEnv")
 
 
-_register_gymnasium()
+class _RegisterOnImport(importlib.abc.MetaPathFinder):
+    """Registers the environment when gymnasium is first imported: importing it here would add
+    its import time (0.4 s against encircle's 15 ms, measured on a loaded 2-core machine) to
+    every ``import encircle``."""
+
+    def find_spec(self, name: str, path: Any = None, target: Any = None) -> Any:
+        if name != "gymnasium":
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)  # by the finders after this one
+        loader = spec.loader if spec is not None else None
+        if loader is None or not hasattr(loader, "exec_module"):
+            return spec
+        exec_module = loader.exec_module
+
+        def exec_and_register(module: types.ModuleType) -> None:
+            exec_module(module)
+            _register(importlib.import_module("gymnasium.envs.registration"))
+
+        loader.exec_module = exec_and_register  # type: ignore[method-assign]
+        return spec
+
+
+# Without the `env` extra (or with gymnasium blocked) there is nothing to register.
+if sys.modules.get("gymnasium") is not None:
+    _register(importlib.import_module("gymnasium.envs.registration"))
+elif "gymnasium" not in sys.modules and importlib.util.find_spec("gymnasium") is not None:
+    sys.meta_path.insert(0, _RegisterOnImport())

@@ -34,7 +34,7 @@ the rewards are computed in Rust (`encircle._native.EnvBatch`); the Python class
 | Action shape | (1,) |
 | Action values | Box(-1, 1, (1,), float32) |
 | Observation shape | (8 + 5 k,), k = `neighbours` (default 4: 28) |
-| Observation values | Box(-inf, inf, float32), normalised |
+| Observation values | Box(float32), normalised, bounded as in the observation table |
 | State shape | (4 n,): `state()`, `state_space` |
 
 The same environment is offered as
@@ -64,7 +64,7 @@ environment of the single-agent form.
   reproduces the paper;
 - `"direct"`: a = action * accel_max;
 - `"analytic"`: the law drives the pursuer and its action is ignored; it may be omitted, and a
-  non-zero action raises `encircle.IgnoredActionWarning` once per environment.
+  non-zero one issues `encircle.IgnoredActionWarning` (once per environment).
 
 The law is evaluated at every physics step `dt`; a learned action is held for `decision_dt`.
 Pursuers under `"residual"` or `"direct"` need an action at every step.
@@ -72,7 +72,8 @@ Pursuers under `"residual"` or `"direct"` need an action at every step.
 **Observation** of pursuer i, relative information only, as the paper's law uses. The
 neighbour block m = 0..k-1 lists the m-th nearest pursuer within r_s in pursuer i's own frame
 (x ahead, y to the left; dchi its heading minus i's), nearest first, mask 0 beyond the count:
-local traffic beyond the one pursuer the law watches.
+local traffic beyond the one pursuer the law watches. Every entry lies in [-1, 1] (flags, masks
+and r_ij / r_s in [0, 1]) except e_i / r_d, in [-1, float32 max]: the space's bounds.
 
 | index | meaning | why |
 |---|---|---|
@@ -149,8 +150,9 @@ bound a_max limited the controller in the last physics step), `collided`, `min_d
   learner's actions were silently ignored): a zero action is still the paper's law, but every
   pursuer now needs an action. Reset infos carry the step infos' keys; `state_space`,
   `observation_spaces` and `action_spaces`; stepping a finished episode with no actions returns
-  empty dicts (SuperSuit's `black_death_v3` does that). Spaces, observations and rewards are
-  those of v0.
+  empty dicts (SuperSuit's `black_death_v3` does that). The observation space has the bounds
+  of the observation table (e_i / r_d up to the largest float32) instead of +-inf;
+  observations, actions and rewards are those of v0.
 - v0: initial release. Since encircle 0.2 configured through `EnvConfig` (the same keywords),
   with the near-miss term computed (earlier releases accepted `proximity_weight` and ignored
   it), a `saturated` info, and `min_distance` inf when no pair came near.
