@@ -26,6 +26,7 @@ from encircle._native import (
 )
 from encircle.exceptions import (
     ActionError,
+    ConcurrentUseError,
     ConfigError,
     EncircleError,
     InternalError,
@@ -35,6 +36,7 @@ from encircle.exceptions import (
     ResourceError,
     ScenarioError,
     ShapeError,
+    SnapshotError,
     UnknownKeywordError,
     UnknownOptionError,
 )
@@ -42,6 +44,7 @@ from encircle.exceptions import (
 __all__ = [
     "ActionError",
     "BatchEnv",
+    "ConcurrentUseError",
     "ConfigError",
     "EncircleError",
     "EnvConfig",
@@ -54,6 +57,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "ShapeError",
+    "SnapshotError",
     "Trajectory",
     "UnknownKeywordError",
     "UnknownOptionError",

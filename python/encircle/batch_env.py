@@ -13,6 +13,13 @@ of environments with ``infos["reset_done"]``); ``"disabled"`` leaves finished en
 Seeds: ``reset(seed=s)`` gives environment e the random stream (s, e), so environment e sees
 the same episodes whatever the batch size; ``reset(seed=[s_0, ..., s_{E-1}])`` gives it
 (s_e, 0), the stream of a single environment reset with ``seed=s_e``.
+
+Snapshots: ``state_dict()`` returns ``{"engine": bytes}``, everything that determines the
+batch's future (every world mid-episode, clocks, random-stream positions, metrics, episode
+flags, the last outputs, the configuration; a versioned format), and ``load_state_dict(d)``
+puts a batch of the same configuration, size and autoreset mode back into that state, after
+which both step to the same bits. ``pickle`` and ``copy.deepcopy`` keep the episodes the same
+way. A snapshot that does not fit raises :class:`encircle.SnapshotError` naming what differs.
 """
 
 from __future__ import annotations
@@ -23,9 +30,21 @@ import numpy as np
 
 from encircle import _native
 from encircle.config import EnvConfig, env_config
+from encircle.exceptions import SnapshotError
 from encircle.spaces import action_space, observation_space
 
 __all__ = ["BatchEnv"]
+
+
+def engine_snapshot(state: Any, owner: str) -> bytes:
+    """The engine's bytes in ``state``, a ``state_dict()`` of ``owner``."""
+    engine = state.get("engine") if isinstance(state, dict) else None
+    if not isinstance(engine, bytes):
+        raise SnapshotError(
+            f"{owner}.load_state_dict() needs a dict from {owner}.state_dict() with the engine's "
+            f"bytes under 'engine'; got {type(state).__name__}"
+        )
+    return engine
 
 
 class BatchEnv:
@@ -96,6 +115,15 @@ class BatchEnv:
             "reset_done": c.reset_done,
             "final_obs": c.final_obs,
         }
+
+    def state_dict(self) -> dict[str, Any]:
+        """The state of every environment, ``{"engine": bytes}`` (see the module docstring)."""
+        return {"engine": self._core.snapshot()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Puts the batch back into ``state`` (from ``state_dict()`` of a batch of the same
+        configuration, size and autoreset mode); :class:`encircle.SnapshotError` otherwise."""
+        self._core.restore(engine_snapshot(state, "BatchEnv"))
 
     def summary(self, env: int) -> dict[str, Any]:
         """Episode metrics of environment ``env`` so far (SI units; an unreached minimum

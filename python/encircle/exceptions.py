@@ -10,6 +10,7 @@ from __future__ import annotations
 
 __all__ = [
     "ActionError",
+    "ConcurrentUseError",
     "ConfigError",
     "EncircleError",
     "InternalError",
@@ -19,6 +20,7 @@ __all__ = [
     "ResourceError",
     "ScenarioError",
     "ShapeError",
+    "SnapshotError",
     "UnknownKeywordError",
     "UnknownOptionError",
 ]
@@ -66,6 +68,17 @@ class ResourceError(ConfigError):
 class PolicyError(ConfigError):
     """A policy file is missing, corrupt, not in the safe format, or does not fit the
     environment (see :mod:`encircle.policy`)."""
+
+
+class SnapshotError(ConfigError):
+    """An env snapshot (``state_dict()``, a pickle) cannot be loaded: it is not a snapshot, is
+    of another format version, is corrupt, or was taken from an env of another configuration,
+    batch size or autoreset mode; the message names what does not fit. Nothing was changed."""
+
+
+class ConcurrentUseError(EncircleError, RuntimeError):
+    """An env was called from a second thread while a call from another was still running:
+    one env may be used by one thread at a time (give each thread its own)."""
 
 
 class InternalError(EncircleError, RuntimeError):

@@ -63,6 +63,17 @@ keywords are errors that list these. ``None`` for a keyword means its default.
 (the bound a_max limited the controller in the last physics step), ``collided``,
 ``min_distance`` [m] (closest approach during the decision; inf when no pair came near).
 
+**Snapshots.** ``env.state_dict()`` returns the environment mid-episode as a dict (the
+engine's bytes under ``"engine"``: pursuer states, clock, step counters, the agents still in
+the episode, the position of the random stream, the metrics accumulators, the last outputs,
+the configuration; a versioned format) and ``env.load_state_dict(d)`` puts an environment of
+the same configuration back into it: from there both give the same observations, rewards,
+terminations, truncations and infos, bit for bit. ``pickle`` and ``copy.deepcopy`` keep the
+episode the same way (not, as ``EzPickle`` alone does, a fresh environment). A dict that does
+not fit (another configuration, another format version, corrupt bytes) raises
+``encircle.SnapshotError`` naming what differs. One environment may be used by one thread at a
+time; a call from a second thread during a step raises ``encircle.ConcurrentUseError``.
+
 **Version history**
 
 - v0: initial release. Since encircle 0.2 configured through ``EnvConfig`` (the same keywords),
@@ -85,8 +96,9 @@ with needed("encircle.parallel_env"):
     from pettingzoo import ParallelEnv
 
 from encircle import _native
+from encircle.batch_env import engine_snapshot
 from encircle.config import EnvConfig, env_config, fields_table
-from encircle.exceptions import ActionError
+from encircle.exceptions import ActionError, SnapshotError
 from encircle.spaces import action_space, observation_space
 
 __doc__ = __doc__.replace("{ARGUMENTS}", fields_table())
@@ -224,6 +236,35 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def state_dict(self) -> dict[str, Any]:
+        """The environment mid-episode (see "Snapshots" in the module docstring)."""
+        return {"engine": self._core.snapshot(), "extent": self._extent}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Puts the environment into ``state``, from ``state_dict()`` of an environment of the
+        same configuration; ``encircle.SnapshotError`` says what does not fit."""
+        engine = engine_snapshot(state, "encircle_v0")
+        extent = state.get("extent")
+        if not isinstance(extent, float) or not extent > 0.0:
+            raise SnapshotError(f"state_dict()['extent'] must be a positive float, got {extent!r}")
+        self._core.restore(engine)
+        # The agents still in the episode are the engine's live pursuers (none before a reset).
+        alive = self._core.alive[0]
+        self.agents = [a for a in self.possible_agents if alive[self._index[a]]]
+        self._extent = extent
+        self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        # EzPickle alone would rebuild a fresh, un-reset environment from the arguments.
+        return {"render_mode": self.render_mode, **self.state_dict()}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # The configuration comes from the snapshot, not from the arguments: a scenario file
+        # that changed since would otherwise make a different environment.
+        config = _native.EnvBatch.from_snapshot(engine_snapshot(state, "encircle_v0")).config
+        self.__init__(render_mode=state.get("render_mode"), config=config)  # type: ignore[misc]
+        self.load_state_dict(state)
 
     def state(self) -> np.ndarray:
         """Global state for centralised critics: [x, y, cos chi, sin chi] of every pursuer,

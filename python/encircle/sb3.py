@@ -12,6 +12,10 @@ bootstraps at time limits, plus ``episode`` = {"r": return, "l": length} for SB3
 A pursuer that terminates before the rest of its environment (``on_collision="terminate"``) is
 done for SB3 at once; until its environment restarts, its slot shows zero observations and zero
 rewards and its actions are ignored (SuperSuit's "black death").
+
+``state_dict()`` / ``load_state_dict(d)`` snapshot the batch mid-episode with the running
+returns and lengths of the ``episode`` infos, as :class:`encircle.BatchEnv` does; ``pickle``
+and ``copy.deepcopy`` keep the episodes (the render windows are not kept).
 """
 
 from __future__ import annotations
@@ -27,8 +31,9 @@ with needed("encircle.sb3"):
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from encircle import _native
+from encircle.batch_env import engine_snapshot
 from encircle.config import EnvConfig, env_config
-from encircle.exceptions import UnknownOptionError
+from encircle.exceptions import SnapshotError, UnknownOptionError
 from encircle.spaces import action_space, observation_space
 
 __all__ = ["EncircleVecEnv"]
@@ -124,6 +129,33 @@ class EncircleVecEnv(VecEnv):
         obs[dead] = 0.0
         rewards[dead] = 0.0
         return obs, rewards.astype(np.float32), dones, infos
+
+    def state_dict(self) -> dict[str, Any]:
+        """The batch mid-episode: the engine's bytes and the running returns and lengths."""
+        return {
+            "engine": self._core.snapshot(),
+            "returns": self._returns.copy(),
+            "lengths": self._lengths.copy(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Puts the batch into ``state`` (from ``state_dict()`` of a batch of the same
+        configuration and size); :class:`encircle.SnapshotError` says what does not fit."""
+        engine = engine_snapshot(state, "EncircleVecEnv")
+        returns = np.asarray(state.get("returns"), dtype=np.float64)
+        lengths = np.asarray(state.get("lengths"), dtype=np.int64)
+        if returns.shape != self._returns.shape or lengths.shape != self._lengths.shape:
+            raise SnapshotError(
+                f"EncircleVecEnv.load_state_dict(): returns and lengths must have shape "
+                f"{self._returns.shape}, got {returns.shape} and {lengths.shape}"
+            )
+        self._core.restore(engine)
+        self._returns[:] = returns
+        self._lengths[:] = lengths
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The engine pickles its own snapshot; renderers are rebuilt on the next frame.
+        return {**self.__dict__, "_renderers": {}}
 
     def close(self) -> None:
         self._renderers.clear()

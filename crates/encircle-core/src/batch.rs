@@ -112,7 +112,12 @@ impl BatchConfig {
 
 /// One environment: the state of its pursuers and target, what the last step did, and its
 /// metrics. Fields are read through the accessors; [`BatchSim`] writes them.
-#[derive(Debug, Clone)]
+///
+/// Serialised (for env snapshots, see [`crate::env`]) with everything that determines its
+/// future, the random stream's position included; the scratch buffers and the neighbour
+/// grid, which every step rebuilds before reading, are skipped and remade by
+/// [`BatchSim::restored_worlds`].
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct World {
     target: TargetState,
     x: Vec<f64>,
@@ -126,16 +131,23 @@ pub struct World {
     nearest: Vec<Option<u32>>,
     step_min_distance: Vec<f64>,
     rel: Vec<Relative>,
+    #[serde(skip)]
     scratch: Vec<PursuerState>,
+    #[serde(skip)]
     prev_x: Vec<f64>,
+    #[serde(skip)]
     prev_y: Vec<f64>,
+    #[serde(skip)]
     prev_heading: Vec<f64>,
     /// The sensed neighbours' states handed to the safety filter (capacity n).
+    #[serde(skip)]
     sensed_states: Vec<PursuerState>,
+    #[serde(skip)]
     search: NeighbourSearch,
     /// Whether `rel`, `nearest` and `search` describe the current positions (set by
     /// `evaluate`, so that the next step does not sense the same state again).
     sensed: bool,
+    #[serde(with = "crate::metrics::snapshot_serde")]
     metrics: Vec<AgentMetrics>,
     time: f64,
     steps: u64,
@@ -181,6 +193,61 @@ impl World {
             steps: 0,
             rng,
         }
+    }
+
+    /// A deserialised world made ready to step: checked against `n` pursuers (a corrupt
+    /// snapshot is an error, never a panic later), its scratch buffers allocated and its
+    /// neighbour grid rebuilt at its positions, as the last sensing left it.
+    fn restored(mut self, n: usize, search: SearchMethod, cell: f64) -> Result<Self> {
+        let lengths = [
+            ("x", self.x.len()),
+            ("y", self.y.len()),
+            ("heading", self.heading.len()),
+            ("active", self.active.len()),
+            ("accel", self.accel.len()),
+            ("saturated", self.saturated.len()),
+            ("law_accel", self.law_accel.len()),
+            ("sliding", self.sliding.len()),
+            ("nearest", self.nearest.len()),
+            ("step_min_distance", self.step_min_distance.len()),
+            ("rel", self.rel.len()),
+            ("metrics", self.metrics.len()),
+        ];
+        if let Some((name, len)) = lengths.iter().find(|(_, len)| *len != n) {
+            return Err(EncircleError::snapshot(format!(
+                "corrupt: a world's `{name}` has {len} entries for {n} pursuers"
+            )));
+        }
+        if let Some(j) = self.nearest.iter().flatten().find(|&&j| j as usize >= n) {
+            return Err(EncircleError::snapshot(format!(
+                "corrupt: a nearest colliding pursuer {j} of {n} pursuers"
+            )));
+        }
+        let t = self.target;
+        let finite = [t.x, t.y, t.vx, t.vy]
+            .iter()
+            .chain(&self.x)
+            .chain(&self.y)
+            .chain(&self.heading)
+            .all(|v| v.is_finite());
+        if !finite {
+            return Err(EncircleError::snapshot(
+                "corrupt: a world's positions or headings are not finite",
+            ));
+        }
+        self.scratch = vec![PursuerState::default(); n];
+        self.prev_x = vec![0.0; n];
+        self.prev_y = vec![0.0; n];
+        self.prev_heading = vec![0.0; n];
+        self.sensed_states = Vec::with_capacity(n);
+        self.search = NeighbourSearch::new(search, n);
+        let pos = Positions {
+            x: &self.x,
+            y: &self.y,
+            active: &self.active,
+        };
+        self.search.rebuild(pos, cell);
+        Ok(self)
     }
 
     /// Starts a new episode from `scenario`, drawing from this world's stream, and evaluates
@@ -614,6 +681,28 @@ impl BatchSim {
                 &format!("must be < num_envs = {}", self.worlds.len()),
             ))
         }
+    }
+
+    /// Deserialised worlds made ready to replace this batch's ([`BatchSim::replace_worlds`]):
+    /// one per environment, each checked and given its buffers (see [`World`]).
+    pub(crate) fn restored_worlds(&self, worlds: Vec<World>) -> Result<Vec<World>> {
+        if worlds.len() != self.worlds.len() {
+            return Err(EncircleError::snapshot(format!(
+                "corrupt: {} worlds for {} environments",
+                worlds.len(),
+                self.worlds.len()
+            )));
+        }
+        let n = self.num_pursuers();
+        worlds
+            .into_iter()
+            .map(|w| w.restored(n, self.config.search, self.cell))
+            .collect()
+    }
+
+    /// Replaces every world with `worlds` from [`BatchSim::restored_worlds`].
+    pub(crate) fn replace_worlds(&mut self, worlds: Vec<World>) {
+        self.worlds = worlds;
     }
 
     /// Re-seeds environment `e`'s random stream to `(seed, stream)`.

@@ -23,6 +23,10 @@
 //! | 6 | r_ij / r_s | its distance (0 when absent) |
 //! | 7 | a_law / a_max | the law's command for the coming step, which a residual corrects |
 //! | 8 + 5m .. | mask, x / r_s, y / r_s, cos dchi, sin dchi | the m-th nearest pursuer within r_s in the pursuer's own frame (x ahead, y to the left), nearest first; zeros and mask 0 beyond the count |
+//!
+//! **Snapshots.** [`EnvBatch::snapshot`] turns the batch mid-episode into versioned bytes and
+//! [`EnvBatch::restore`] puts a batch of the same configuration back into that state, so that
+//! it steps to the same bits as the original ([`snapshot`] says what is kept and checked).
 
 use crate::batch::{BatchConfig, BatchSim, World};
 use crate::config::{AutoReset, CollisionPolicy, EnvConfig, Resolved, RunOptions, MAX_NEIGHBOURS};
@@ -33,6 +37,9 @@ use crate::guidance::GuidanceParams;
 use crate::metrics::EpisodeSummary;
 use crate::neighbours::SearchMethod;
 use crate::reward::{DecisionOutcome, RewardWeights};
+
+pub mod snapshot;
+pub use snapshot::{SnapshotSetup, SNAPSHOT_VERSION};
 
 /// Largest |e_i / r_d| an observation reports: a pursuer farther out sees this value, so that
 /// an observation is always finite in float32.
@@ -76,7 +83,7 @@ pub struct Outputs<'a> {
 }
 
 /// An owned set of output buffers, for Rust callers.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct OutputBuffers {
     /// See [`Outputs::obs`].
     pub obs: Vec<f32>,
@@ -122,6 +129,40 @@ impl OutputBuffers {
             reset_done: vec![false; e],
             final_obs: vec![0.0; e * n * d],
         }
+    }
+
+    /// A copy of `out`.
+    pub fn copy_of(out: &Outputs<'_>) -> Self {
+        Self {
+            obs: out.obs.to_vec(),
+            rewards: out.rewards.to_vec(),
+            terminated: out.terminated.to_vec(),
+            truncated: out.truncated.to_vec(),
+            alive: out.alive.to_vec(),
+            collided: out.collided.to_vec(),
+            min_distance: out.min_distance.to_vec(),
+            accel: out.accel.to_vec(),
+            law_accel: out.law_accel.to_vec(),
+            saturated: out.saturated.to_vec(),
+            reset_done: out.reset_done.to_vec(),
+            final_obs: out.final_obs.to_vec(),
+        }
+    }
+
+    /// Copies the buffers into `out`, which must have the same shapes.
+    pub fn copy_into(&self, out: &mut Outputs<'_>) {
+        out.obs.copy_from_slice(&self.obs);
+        out.rewards.copy_from_slice(&self.rewards);
+        out.terminated.copy_from_slice(&self.terminated);
+        out.truncated.copy_from_slice(&self.truncated);
+        out.alive.copy_from_slice(&self.alive);
+        out.collided.copy_from_slice(&self.collided);
+        out.min_distance.copy_from_slice(&self.min_distance);
+        out.accel.copy_from_slice(&self.accel);
+        out.law_accel.copy_from_slice(&self.law_accel);
+        out.saturated.copy_from_slice(&self.saturated);
+        out.reset_done.copy_from_slice(&self.reset_done);
+        out.final_obs.copy_from_slice(&self.final_obs);
     }
 
     /// The buffers as [`Outputs`].

@@ -69,6 +69,13 @@ pub enum EncircleError {
         /// What went wrong.
         message: String,
     },
+    /// An env snapshot cannot be loaded: not a snapshot, another format version, corrupt, or
+    /// taken from an environment of another configuration (see [`crate::env`]).
+    #[error("env snapshot: {problem}")]
+    Snapshot {
+        /// What is wrong, naming the mismatching field when there is one.
+        problem: String,
+    },
     /// A request would need more memory (or a bigger file) than its limit allows; see
     /// [`crate::limits`]. Nothing was allocated.
     #[error("{what} would need {}, more than the limit of {}{hint}", bytes_text(*.bytes), bytes_text(u128::from(*.limit)))]
@@ -122,6 +129,13 @@ impl EncircleError {
             name: name.to_owned(),
             value: value.to_string(),
             allowed: allowed.to_owned(),
+        }
+    }
+
+    /// A [`EncircleError::Snapshot`] saying what is wrong.
+    pub fn snapshot(problem: impl Into<String>) -> Self {
+        Self::Snapshot {
+            problem: problem.into(),
         }
     }
 }

@@ -15,7 +15,7 @@
 use crate::kinematics::{wrap_angle, PursuerState, TargetState};
 
 /// What pursuer i knows of itself relative to the target, computed once per step.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Relative {
     /// r_iT [m].
     pub range: f64,

@@ -10,10 +10,11 @@
 //! changed the control mode's acceleration a_nom, and its **mean correction** the mean of
 //! |a - a_nom| over all pursuer-steps, both 0 when the filter is off.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-/// Running metrics of one pursuer.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// Running metrics of one pursuer. Serialised without the private state that tracks changes
+/// between steps (what a summary shows); [`snapshot_serde`] keeps that too.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AgentMetrics {
     /// Smallest distance to any other pursuer so far, closest approach within steps [m].
     /// Exact below the neighbour-search cell (>= r_s) less 2 v dt: pairs farther apart than a
@@ -82,6 +83,39 @@ impl Default for AgentMetrics {
             last_rotation: 0.0,
             last_sliding_sign: 0.0,
         }
+    }
+}
+
+/// Every pursuer's metrics with their private tracking state, for env snapshots: with it, an
+/// environment restored mid-episode counts switches and reversals exactly as the original.
+pub(crate) mod snapshot_serde {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    use super::AgentMetrics;
+
+    type Full = (AgentMetrics, Option<u32>, f64, f64);
+
+    pub fn serialize<S: Serializer>(metrics: &[AgentMetrics], ser: S) -> Result<S::Ok, S::Error> {
+        ser.collect_seq(
+            metrics
+                .iter()
+                .map(|m| (m, m.last_nearest, m.last_rotation, m.last_sliding_sign)),
+        )
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(de: D) -> Result<Vec<AgentMetrics>, D::Error> {
+        let full = Vec::<Full>::deserialize(de)?;
+        Ok(full
+            .into_iter()
+            .map(
+                |(m, last_nearest, last_rotation, last_sliding_sign)| AgentMetrics {
+                    last_nearest,
+                    last_rotation,
+                    last_sliding_sign,
+                    ..m
+                },
+            )
+            .collect())
     }
 }
 

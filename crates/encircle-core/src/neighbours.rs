@@ -71,8 +71,9 @@ pub struct Positions<'a> {
 }
 
 /// A reusable neighbour search over one environment. Its buffers are sized once for `n`
-/// pursuers, so rebuilding it every step allocates nothing.
-#[derive(Debug, Clone)]
+/// pursuers, so rebuilding it every step allocates nothing. The default is the brute-force
+/// search, which holds nothing.
+#[derive(Debug, Clone, Default)]
 pub struct NeighbourSearch {
     grid: Option<Grid>,
 }

@@ -1,6 +1,8 @@
 //! `EnvBatch`: the RL layer of the engine, writing its outputs straight into persistent numpy
 //! buffers.
 
+use std::sync::{Mutex, MutexGuard, TryLockError};
+
 use encircle_core::config::{AutoReset, EnvConfig, RunOptions};
 use encircle_core::env::{EnvBatch, Outputs};
 use encircle_core::EncircleError;
@@ -8,11 +10,13 @@ use numpy::{
     PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadwriteArray, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
 use pythonize::pythonize;
 
 use crate::config::{build, PyEnvConfig};
-use crate::error::{detached, PyEncircleError, PyEncircleResult};
+use crate::error::{
+    concurrent_use_error, detached, internal_error, PyEncircleError, PyEncircleResult,
+};
 use crate::params::PyGuidanceParams;
 use crate::scenario::PyScenario;
 
@@ -107,14 +111,57 @@ impl Borrowed<'_> {
     }
 }
 
+/// What a call reads or changes besides the numpy buffers: the engine and the persistent
+/// action buffer.
+struct Engine {
+    inner: EnvBatch,
+    actions: Vec<f64>,
+}
+
 /// E environments of n pursuers as one RL environment (see `encircle.BatchEnv` for the
 /// documented Python API). Outputs are attributes holding numpy arrays that every `reset` and
 /// `step` overwrites in place.
-#[pyclass(name = "EnvBatch", module = "encircle._native")]
+///
+/// Frozen, with the engine behind a lock that every call holds to its end (also while the GIL
+/// is released): a call from a second thread meanwhile gets `ConcurrentUseError` at once,
+/// where a mutable pyclass would raise pyo3's untyped "Already borrowed".
+#[pyclass(name = "EnvBatch", module = "encircle._native", frozen)]
 pub struct PyEnvBatch {
-    inner: EnvBatch,
+    engine: Mutex<Engine>,
     buffers: Buffers,
-    actions: Vec<f64>,
+}
+
+impl PyEnvBatch {
+    /// The engine, for the duration of one call.
+    fn engine(&self) -> PyResult<MutexGuard<'_, Engine>> {
+        match self.engine.try_lock() {
+            Ok(guard) => Ok(guard),
+            Err(TryLockError::WouldBlock) => Err(concurrent_use_error("EnvBatch")),
+            // Panics are caught inside the calls, so only a bug in the binding gets here.
+            Err(TryLockError::Poisoned(_)) => Err(internal_error(
+                "an earlier call on this EnvBatch panicked; its state is unknown",
+            )),
+        }
+    }
+
+    /// A batch built for `inner`, with fresh output buffers.
+    fn wrap(py: Python<'_>, inner: EnvBatch) -> Self {
+        let buffers = Buffers::new(py, inner.num_envs(), inner.num_pursuers(), inner.obs_dim());
+        let actions = vec![0.0; inner.num_envs() * inner.num_pursuers()];
+        Self {
+            engine: Mutex::new(Engine { inner, actions }),
+            buffers,
+        }
+    }
+
+    /// Restores `data` into this batch and its buffers.
+    fn restore_from(&self, py: Python<'_>, data: &[u8]) -> PyResult<()> {
+        let mut engine = self.engine()?;
+        let mut borrowed = self.buffers.borrow(py)?;
+        let mut out = borrowed.outputs()?;
+        let inner = &mut engine.inner;
+        detached(py, move || inner.restore(data, &mut out))
+    }
 }
 
 fn env_index(inner: &EnvBatch, env: usize) -> PyEncircleResult<usize> {
@@ -185,23 +232,63 @@ impl PyEnvBatch {
             },
         };
         let inner = EnvBatch::new(num_envs, config, options).map_err(PyEncircleError)?;
-        let buffers = Buffers::new(py, num_envs, inner.num_pursuers(), inner.obs_dim());
-        let actions = vec![0.0; num_envs * inner.num_pursuers()];
-        Ok(Self {
-            inner,
-            buffers,
-            actions,
-        })
+        Ok(Self::wrap(py, inner))
+    }
+
+    /// The state of every environment mid-episode as bytes: worlds, clocks, random streams,
+    /// metrics, episode flags, the last outputs and the configuration (a versioned format).
+    fn snapshot<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let engine = self.engine()?;
+        let mut borrowed = self.buffers.borrow(py)?;
+        let out = borrowed.outputs()?;
+        let inner = &engine.inner;
+        let bytes = detached(py, move || inner.snapshot(&out))?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// Puts every environment and output back into the state `data` (from `snapshot`) was
+    /// taken in. `SnapshotError` says what does not fit (another configuration, batch size
+    /// or autoreset mode, another format version, corrupt bytes); then nothing changes.
+    fn restore(&self, py: Python<'_>, data: &[u8]) -> PyResult<()> {
+        self.restore_from(py, data)
+    }
+
+    /// A new batch in the state of `data` (from `snapshot`), with its configuration and run
+    /// options; `threads` overrides the worker threads it ran with.
+    #[staticmethod]
+    #[pyo3(signature = (data, *, threads=None))]
+    fn from_snapshot(py: Python<'_>, data: &[u8], threads: Option<usize>) -> PyResult<Self> {
+        let setup = EnvBatch::snapshot_setup(data).map_err(PyEncircleError)?;
+        let options = RunOptions {
+            threads: threads.unwrap_or(setup.options.threads),
+            ..setup.options
+        };
+        let inner =
+            EnvBatch::new(setup.num_envs, setup.config, options).map_err(PyEncircleError)?;
+        let batch = Self::wrap(py, inner);
+        batch.restore_from(py, data)?;
+        Ok(batch)
+    }
+
+    /// Pickling and `copy.deepcopy` keep the episodes: `from_snapshot(snapshot())`.
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let data = slf.get().snapshot(py)?;
+        let rebuild = slf.get_type().getattr("from_snapshot")?;
+        Ok((rebuild, PyTuple::new(py, [data])?))
     }
 
     /// Resets every environment. `seed`: None (continue each stream), an int s (environment
     /// e uses stream (s, e)) or one int per environment (environment e uses (seed[e], 0)).
     #[pyo3(signature = (seed=None))]
-    fn reset(&mut self, py: Python<'_>, seed: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
-        let seeds = parse_seeds(seed, self.inner.num_envs())?;
+    fn reset(&self, py: Python<'_>, seed: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let mut engine = self.engine()?;
+        let seeds = parse_seeds(seed, engine.inner.num_envs())?;
         let mut borrowed = self.buffers.borrow(py)?;
         let mut out = borrowed.outputs()?;
-        let inner = &mut self.inner;
+        let inner = &mut engine.inner;
         detached(py, move || {
             for (e, s) in seeds.into_iter().enumerate() {
                 inner.reset_env(e, s, &mut out)?;
@@ -212,11 +299,13 @@ impl PyEnvBatch {
 
     /// Resets environment `env` alone (stream (seed, 0) when `seed` is given).
     #[pyo3(signature = (env, seed=None))]
-    fn reset_env(&mut self, py: Python<'_>, env: usize, seed: Option<u64>) -> PyResult<()> {
-        let env = env_index(&self.inner, env)?;
+    fn reset_env(&self, py: Python<'_>, env: usize, seed: Option<u64>) -> PyResult<()> {
+        let mut engine = self.engine()?;
+        let env = env_index(&engine.inner, env)?;
         let mut borrowed = self.buffers.borrow(py)?;
         let mut out = borrowed.outputs()?;
-        self.inner
+        engine
+            .inner
             .reset_env(env, seed.map(|s| (s, 0)), &mut out)
             .map_err(|e| PyEncircleError(e).into())
     }
@@ -224,8 +313,9 @@ impl PyEnvBatch {
     /// One decision: `actions` is an (num_envs, n_pursuers) array in [-1, 1] (or None for
     /// all zeros); entries of analytic or finished pursuers are ignored.
     #[pyo3(signature = (actions=None))]
-    fn step(&mut self, py: Python<'_>, actions: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
-        let (envs, n) = (self.inner.num_envs(), self.inner.num_pursuers());
+    fn step(&self, py: Python<'_>, actions: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let mut engine = self.engine()?;
+        let (envs, n) = (engine.inner.num_envs(), engine.inner.num_pursuers());
         let given = match actions {
             None => false,
             Some(a) => {
@@ -247,7 +337,7 @@ impl PyEnvBatch {
                     .into());
                 }
                 // A persistent buffer: the step allocates nothing.
-                for (slot, &value) in self.actions.iter_mut().zip(array.as_array().iter()) {
+                for (slot, &value) in engine.actions.iter_mut().zip(array.as_array().iter()) {
                     *slot = value;
                 }
                 true
@@ -255,7 +345,8 @@ impl PyEnvBatch {
         };
         let mut borrowed = self.buffers.borrow(py)?;
         let mut out = borrowed.outputs()?;
-        let (inner, buffer) = (&mut self.inner, &self.actions);
+        let Engine { inner, actions } = &mut *engine;
+        let buffer = &*actions;
         detached(py, move || {
             inner.step(given.then_some(&buffer[..]), &mut out)
         })
@@ -264,14 +355,15 @@ impl PyEnvBatch {
     /// (num_envs, n, 3) pursuer states now: x [m], y [m], heading [rad]. A persistent buffer,
     /// refilled by each call.
     fn states(&self, py: Python<'_>) -> PyResult<Py<PyArray3<f64>>> {
+        let engine = self.engine()?;
         let mut array = self.buffers.states.bind(py).try_readwrite()?;
         let flat = array.as_slice_mut()?;
-        for (w, rows) in self
+        for (w, rows) in engine
             .inner
             .sim()
             .worlds()
             .iter()
-            .zip(flat.chunks_exact_mut(3 * self.inner.num_pursuers()))
+            .zip(flat.chunks_exact_mut(3 * engine.inner.num_pursuers()))
         {
             for (i, row) in rows.chunks_exact_mut(3).enumerate() {
                 row.copy_from_slice(&[w.x()[i], w.y()[i], w.heading()[i]]);
@@ -281,21 +373,23 @@ impl PyEnvBatch {
     }
 
     /// Target position [m] of environment `env`.
-    fn target(&self, env: usize) -> PyEncircleResult<(f64, f64)> {
-        let t = self
+    fn target(&self, env: usize) -> PyResult<(f64, f64)> {
+        let engine = self.engine()?;
+        let t = engine
             .inner
             .sim()
-            .world(env_index(&self.inner, env)?)
+            .world(env_index(&engine.inner, env)?)
             .target();
         Ok((t.x, t.y))
     }
 
     /// Which pursuers of environment `env` are in the simulation (not terminated).
-    fn active(&self, env: usize) -> PyEncircleResult<Vec<bool>> {
-        Ok(self
+    fn active(&self, env: usize) -> PyResult<Vec<bool>> {
+        let engine = self.engine()?;
+        Ok(engine
             .inner
             .sim()
-            .world(env_index(&self.inner, env)?)
+            .world(env_index(&engine.inner, env)?)
             .active()
             .to_vec())
     }
@@ -303,18 +397,20 @@ impl PyEnvBatch {
     /// Episode metrics of environment `env` so far, as a dict (SI units; an unreached
     /// minimum distance is inf, absent times are None).
     fn summary<'py>(&self, py: Python<'py>, env: usize) -> PyResult<Bound<'py, PyAny>> {
-        let summary = self.inner.summary(env).map_err(PyEncircleError)?;
+        let engine = self.engine()?;
+        let summary = engine.inner.summary(env).map_err(PyEncircleError)?;
         Ok(pythonize(py, &summary)?)
     }
 
     /// Episode metrics of every environment so far, columnar: a dict of (num_envs,) numpy
     /// arrays, one per metric of `summary` (absent times are NaN).
     fn summaries<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let rows = (0..self.inner.num_envs())
+        let engine = self.engine()?;
+        let rows = (0..engine.inner.num_envs())
             .map(|e| {
                 Ok(pythonize(
                     py,
-                    &self.inner.summary(e).map_err(PyEncircleError)?,
+                    &engine.inner.summary(e).map_err(PyEncircleError)?,
                 )?)
             })
             .collect::<PyResult<Vec<_>>>()?;
@@ -345,75 +441,90 @@ impl PyEnvBatch {
 
     /// The configuration as given.
     #[getter]
-    fn config(&self) -> PyEnvConfig {
-        PyEnvConfig(self.inner.config().clone())
+    fn config(&self) -> PyResult<PyEnvConfig> {
+        let engine = self.engine()?;
+        Ok(PyEnvConfig(engine.inner.config().clone()))
     }
     #[getter]
-    fn num_envs(&self) -> usize {
-        self.inner.num_envs()
+    fn num_envs(&self) -> PyResult<usize> {
+        let engine = self.engine()?;
+        Ok(engine.inner.num_envs())
     }
     #[getter]
-    fn n_pursuers(&self) -> usize {
-        self.inner.num_pursuers()
+    fn n_pursuers(&self) -> PyResult<usize> {
+        let engine = self.engine()?;
+        Ok(engine.inner.num_pursuers())
     }
     #[getter]
-    fn obs_dim(&self) -> usize {
-        self.inner.obs_dim()
+    fn obs_dim(&self) -> PyResult<usize> {
+        let engine = self.engine()?;
+        Ok(engine.inner.obs_dim())
     }
     /// Physics steps per decision.
     #[getter]
-    fn substeps(&self) -> usize {
-        self.inner.resolved().substeps
+    fn substeps(&self) -> PyResult<usize> {
+        let engine = self.engine()?;
+        Ok(engine.inner.resolved().substeps)
     }
     /// Decisions per episode.
     #[getter]
-    fn max_steps(&self) -> u32 {
-        self.inner.resolved().max_steps
+    fn max_steps(&self) -> PyResult<u32> {
+        let engine = self.engine()?;
+        Ok(engine.inner.resolved().max_steps)
     }
     /// Decisions taken in each environment's current episode.
     #[getter]
-    fn elapsed(&self) -> Vec<u32> {
-        self.inner.elapsed().to_vec()
+    fn elapsed(&self) -> PyResult<Vec<u32>> {
+        let engine = self.engine()?;
+        Ok(engine.inner.elapsed().to_vec())
     }
     /// Physics step [s].
     #[getter]
-    fn dt(&self) -> f64 {
-        self.inner.resolved().scenario.dt
+    fn dt(&self) -> PyResult<f64> {
+        let engine = self.engine()?;
+        Ok(engine.inner.resolved().scenario.dt)
     }
     /// The law's parameters in effect.
     #[getter]
-    fn params(&self) -> PyGuidanceParams {
-        PyGuidanceParams(self.inner.resolved().scenario.params)
+    fn params(&self) -> PyResult<PyGuidanceParams> {
+        let engine = self.engine()?;
+        Ok(PyGuidanceParams(engine.inner.resolved().scenario.params))
     }
     /// The scenario that runs (`n_pursuers`, `params` and `dt` applied).
     #[getter]
-    fn scenario(&self) -> PyScenario {
-        PyScenario(self.inner.resolved().scenario.clone())
+    fn scenario(&self) -> PyResult<PyScenario> {
+        let engine = self.engine()?;
+        Ok(PyScenario(engine.inner.resolved().scenario.clone()))
     }
     /// [m]
     #[getter]
-    fn collision_radius(&self) -> f64 {
-        self.inner.config().collision_radius
+    fn collision_radius(&self) -> PyResult<f64> {
+        let engine = self.engine()?;
+        Ok(engine.inner.config().collision_radius)
     }
     /// Worker threads (0 = all cores).
     #[getter]
-    fn threads(&self) -> usize {
-        self.inner.options().threads
+    fn threads(&self) -> PyResult<usize> {
+        let engine = self.engine()?;
+        Ok(engine.inner.options().threads)
     }
     /// "same-step" or "disabled".
     #[getter]
-    fn autoreset_mode(&self) -> &'static str {
-        self.inner.options().autoreset.name()
+    fn autoreset_mode(&self) -> PyResult<&'static str> {
+        let engine = self.engine()?;
+        Ok(engine.inner.options().autoreset.name())
     }
     /// Control mode of each pursuer.
     #[getter]
-    fn control(&self) -> Vec<&'static str> {
-        self.inner
+    fn control(&self) -> PyResult<Vec<&'static str>> {
+        let engine = self.engine()?;
+        Ok(engine
+            .inner
             .resolved()
             .control
             .iter()
             .map(|m| m.name())
-            .collect()
+            .collect())
     }
     #[getter]
     fn obs(&self, py: Python<'_>) -> Py<PyArray3<f32>> {

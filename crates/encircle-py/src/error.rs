@@ -58,6 +58,7 @@ impl From<PyEncircleError> for PyErr {
             EncircleError::UnknownField { .. } => "UnknownKeywordError",
             EncircleError::ScenarioFile { .. } => "ScenarioError",
             EncircleError::TooLarge { .. } => "ResourceError",
+            EncircleError::Snapshot { .. } => "SnapshotError",
             // Reached only when the interruption did not come from a Python signal handler.
             EncircleError::Interrupted { .. } => {
                 return PyKeyboardInterrupt::new_err(err.0.to_string())
@@ -70,6 +71,25 @@ impl From<PyEncircleError> for PyErr {
 /// Shorthand for results that cross into Python.
 pub type PyEncircleResult<T> = Result<T, PyEncircleError>;
 
+/// `encircle.ConcurrentUseError` for a call on `object` while another thread's call on it runs.
+pub fn concurrent_use_error(object: &str) -> PyErr {
+    exception(
+        "ConcurrentUseError",
+        format!(
+            "this {object} is in use by another thread: one env may be used by one thread at a \
+             time (give each thread its own env)"
+        ),
+    )
+}
+
+/// `encircle.InternalError` with `message`: a bug, never the caller's fault.
+pub fn internal_error(message: &str) -> PyErr {
+    exception(
+        "InternalError",
+        format!("internal error in the encircle engine (please report): {message}"),
+    )
+}
+
 /// `encircle.InternalError` for a caught panic.
 fn panic_error(panic: Box<dyn std::any::Any + Send>) -> PyErr {
     let what = panic
@@ -77,10 +97,7 @@ fn panic_error(panic: Box<dyn std::any::Any + Send>) -> PyErr {
         .map(|s| (*s).to_owned())
         .or_else(|| panic.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into());
-    exception(
-        "InternalError",
-        format!("internal error in the encircle engine (please report): {what}"),
-    )
+    internal_error(&what)
 }
 
 /// Runs `work` (an entry point's body, with the GIL held); a panic inside becomes
