@@ -245,7 +245,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         """Puts the environment into ``state``, from ``state_dict()`` of an environment of the
         same configuration; ``encircle.SnapshotError`` says what does not fit."""
         engine = engine_snapshot(state, "encircle_v0")
-        extent = state.get("extent")
+        extent = state.get("extent", self._extent)
         if not isinstance(extent, float) or not extent > 0.0:
             raise SnapshotError(f"state_dict()['extent'] must be a positive float, got {extent!r}")
         self._core.restore(engine)
