@@ -161,6 +161,49 @@ fn deactivated_pursuers_stop_and_vanish_from_neighbourhoods() {
     assert!(sim.world(0).nearest().iter().all(|c| *c != Some(2)));
 }
 
+/// Issue 13: a pair that starts inside the collision radius collides at t = 0, even in the
+/// shortest run (one step; a run of no steps is refused).
+#[test]
+fn a_collision_at_the_start_is_counted_in_a_one_step_run() {
+    let start = [
+        PursuerState {
+            x: 300.0,
+            y: 0.0,
+            heading: PI / 2.0,
+        },
+        PursuerState {
+            x: 301.0,
+            y: 0.0,
+            heading: -PI / 2.0,
+        },
+    ];
+    let p = GuidanceParams::default();
+    let traj = simulate(&start, Default::default(), p, SimOptions::steps(1)).unwrap();
+    assert!(traj.summary.collision);
+    assert_eq!(traj.summary.first_collision_time, Some(0.0));
+    assert!(simulate(&start, Default::default(), p, SimOptions::steps(0)).is_err());
+}
+
+/// Issue 13: a pursuer far beyond any sensible range still gets finite observations, its range
+/// error clamped to +-OBS_RANGE_LIMIT radii.
+#[test]
+fn a_far_pursuer_has_finite_observations() {
+    use encircle_core::config::{EnvConfig, RunOptions};
+    use encircle_core::env::{EnvBatch, OutputBuffers, OBS_RANGE_LIMIT};
+    let text = "[[pursuers]]\nrange = 1e12\nangle = 0.0\nbearing = 0.0\n\
+                [[pursuers]]\nrange = 300.0\nangle = 1.0\nbearing = 0.0\n";
+    let config = EnvConfig {
+        scenario: Scenario::from_toml(text, "far").unwrap(),
+        ..EnvConfig::default()
+    };
+    let mut env = EnvBatch::new(1, config, RunOptions::default()).unwrap();
+    let mut out = OutputBuffers::for_env(&env);
+    env.reset(Some(0), &mut out.view()).unwrap();
+    env.step(None, &mut out.view()).unwrap();
+    assert!(out.obs.iter().all(|v| v.is_finite()));
+    assert_eq!(f64::from(out.obs[0]), OBS_RANGE_LIMIT);
+}
+
 /// The paper's figures and the ten-pursuer swarm: no collision at the default 5 m radius, and
 /// the law encloses. (`swarm-20` collides: see `docs/reproduction.md`.)
 #[test]
