@@ -186,3 +186,13 @@ def test_one_env_from_two_threads_is_a_typed_error():
     assert "one env may be used by one thread at a time" in str(err)
     # The env is fine afterwards: one step was taken.
     assert env.core.elapsed == [1] * 512
+
+
+def test_from_snapshot_keeps_the_run_options_unless_told():
+    core = BatchEnv(2, threads=2, **CONFIG).core
+    core.reset(0)
+    data = core.snapshot()
+    assert encircle._native.EnvBatch.from_snapshot(data).threads == 2
+    again = encircle._native.EnvBatch.from_snapshot(data, threads=1)
+    assert again.threads == 1 and again.autoreset_mode == "same-step"
+    assert bits(again.obs) == bits(core.obs)
