@@ -7,9 +7,13 @@ other exception, a non-finite output or a crash of the interpreter is a bug.
     python fuzz/python/fuzz_api.py --seconds 600      # fuzz for 10 minutes, print the counts
     python fuzz/python/fuzz_api.py --replay           # run every input of the corpus once
     python fuzz/python/fuzz_api.py --seconds 600 --save-corpus   # and add new kinds of input
+    python fuzz/python/fuzz_api.py --replay --examples 100 --seed 1   # CI: the same inputs always
 
 The corpus (``fuzz/corpus/python/*.json``) holds one input per kind of outcome seen (function,
 exception class, start of the message), so that a replay reaches every validation path.
+``--seconds`` draws new inputs on every run (to find new bugs); ``--examples N --seed S`` runs
+each call's property once on N inputs drawn from seed S, so that a commit always runs the same
+inputs (CI must not fail on an input nobody has seen); the printed digest of the inputs shows it.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 import encircle
@@ -268,21 +272,24 @@ def outcome(name: str, args: dict[str, Any]) -> str:
     return "ok"
 
 
-def fuzz(seconds: float, save: bool) -> tuple[dict[str, int], dict[str, int]]:
-    """Runs every call's property in turn until `seconds` have passed; returns the number of
-    inputs per call and how many of them were accepted (ran without an error)."""
+def fuzz(
+    seconds: float | None, save: bool, examples: int = 200, start: int | None = None
+) -> tuple[dict[str, int], dict[str, int], str]:
+    """Runs every call's property in turn until `seconds` have passed, or (`seconds` None)
+    each once on `examples` inputs drawn from the seed `start`; returns the number of inputs per
+    call, how many of them were accepted (ran without an error) and a digest of the inputs."""
     counts = dict.fromkeys(CALLS, 0)
     accepted = dict.fromkeys(CALLS, 0)
+    digest = hashlib.sha256()
     seen: set[tuple[str, str]] = set()
     if save:
         for path in CORPUS.glob("*.json"):
             entry = json.loads(path.read_text())
             seen.add((entry["call"], entry["kind"]))
-    deadline = time.monotonic() + seconds
 
     def prop_for(name: str, strategy: st.SearchStrategy[dict[str, Any]]) -> Callable[[], None]:
         @settings(
-            max_examples=200,
+            max_examples=examples,
             deadline=None,
             database=None,
             suppress_health_check=list(HealthCheck),
@@ -290,21 +297,27 @@ def fuzz(seconds: float, save: bool) -> tuple[dict[str, int], dict[str, int]]:
         @given(strategy)
         def prop(args: dict[str, Any]) -> None:
             counts[name] += 1
+            digest.update(f"{name}{args!r}".encode())
             kind = outcome(name, args)
             accepted[name] += kind == "ok"
             if save and (name, kind) not in seen:
                 seen.add((name, kind))
                 _save(name, kind, args)
 
-        return prop
+        return prop if start is None else seed(start)(prop)
 
     props = [prop_for(name, strategy) for name, (_, strategy) in CALLS.items()]
-    while time.monotonic() < deadline:
+    if seconds is None:
         for prop in props:
             prop()
-            if time.monotonic() >= deadline:
-                break
-    return counts, accepted
+    else:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            for prop in props:
+                prop()
+                if time.monotonic() >= deadline:
+                    break
+    return counts, accepted, digest.hexdigest()[:16]
 
 
 def _save(name: str, kind: str, args: dict[str, Any]) -> None:
@@ -334,19 +347,32 @@ def replay() -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=0.0, help="fuzzing budget [s]")
+    parser.add_argument(
+        "--examples", type=int, default=0, help="instead: N inputs per call, from --seed"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the --examples inputs")
     parser.add_argument("--replay", action="store_true", help="run the corpus once first")
     parser.add_argument("--save-corpus", action="store_true", help="add new kinds of input")
     args = parser.parse_args(argv)
     if args.replay:
         start = time.monotonic()
         print(f"replayed {replay()} corpus inputs in {time.monotonic() - start:.1f} s")
-    if args.seconds > 0:
+    if args.seconds > 0 and args.examples > 0:
+        parser.error("--seconds and --examples are alternatives")
+    if args.seconds > 0 or args.examples > 0:
         start = time.monotonic()
-        counts, accepted = fuzz(args.seconds, args.save_corpus)
+        counts, accepted, digest = (
+            fuzz(args.seconds, args.save_corpus)
+            if args.seconds > 0
+            else fuzz(None, args.save_corpus, args.examples, args.seed)
+        )
         elapsed = time.monotonic() - start
         total = sum(counts.values())
         detail = ", ".join(f"{k} {v} ({accepted[k]} accepted)" for k, v in counts.items())
-        print(f"fuzzed {total} inputs in {elapsed:.0f} s without a failure ({detail})")
+        print(
+            f"fuzzed {total} inputs in {elapsed:.0f} s without a failure ({detail}); "
+            f"inputs digest {digest}"
+        )
     return 0
 
 
