@@ -36,6 +36,7 @@ from encircle._native import (
 )
 from encircle.exceptions import (
     ActionError,
+    ConcurrentUseError,
     ConfigError,
     EncircleError,
     EncircleWarning,
@@ -48,6 +49,7 @@ from encircle.exceptions import (
     ResourceError,
     ScenarioError,
     ShapeError,
+    SnapshotError,
     UnknownKeywordError,
     UnknownOptionError,
 )
@@ -55,6 +57,7 @@ from encircle.exceptions import (
 __all__ = [
     "ActionError",
     "BatchEnv",
+    "ConcurrentUseError",
     "ConfigError",
     "EncircleError",
     "EncircleWarning",
@@ -70,6 +73,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "ShapeError",
+    "SnapshotError",
     "Trajectory",
     "UnknownKeywordError",
     "UnknownOptionError",

@@ -144,6 +144,17 @@ environment also takes `learner` (the index of the learning pursuer, default 0).
 bound a_max limited the controller in the last physics step), `collided`, `min_distance` [m]
 (closest approach during the decision; inf when no pair came near, and at reset).
 
+**Snapshots.** `env.state_dict()` returns the environment mid-episode as a dict (the engine's
+bytes under `"engine"`: pursuer states, clock, step counters, the agents still in the episode,
+the position of the random stream, the metrics accumulators, the last outputs, the
+configuration; a versioned format) and `env.load_state_dict(d)` puts an environment of the same
+configuration back into it: from there both give the same observations, rewards, terminations,
+truncations and infos, bit for bit. `pickle` and `copy.deepcopy` keep the episode the same way
+(not, as `EzPickle` alone does, a fresh environment). A dict that does not fit (another
+configuration, another format version, corrupt bytes) raises `encircle.SnapshotError` naming
+what differs. One environment may be used by one thread at a time; a call from a second thread
+during a step raises `encircle.ConcurrentUseError`.
+
 **Version history**
 
 - v1 (encircle 0.3): `control` defaults to `"residual"` (was `"analytic"`, under which a
@@ -152,7 +163,8 @@ bound a_max limited the controller in the last physics step), `collided`, `min_d
   `observation_spaces` and `action_spaces`; stepping a finished episode with no actions returns
   empty dicts (SuperSuit's `black_death_v3` does that). The observation space has the bounds
   of the observation table (e_i / r_d up to the largest float32) instead of +-inf;
-  observations, actions and rewards are those of v0.
+  `state_dict()` / `load_state_dict()`, and pickling that keeps the episode; observations,
+  actions and rewards are those of v0.
 - v0: initial release. Since encircle 0.2 configured through `EnvConfig` (the same keywords),
   with the near-miss term computed (earlier releases accepted `proximity_weight` and ignored
   it), a `saturated` info, and `min_distance` inf when no pair came near.

@@ -17,8 +17,9 @@ with needed("encircle.pettingzoo_env"):
 
 from encircle import _native
 from encircle.actions import IgnoredActions
+from encircle.batch_env import engine_snapshot
 from encircle.config import EnvConfig, env_config
-from encircle.exceptions import ActionError, RenderWarning
+from encircle.exceptions import ActionError, RenderWarning, SnapshotError
 from encircle.spaces import action_space, observation_space, state_space
 
 __all__ = ["EncircleParallelEnv"]
@@ -177,6 +178,35 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def state_dict(self) -> dict[str, Any]:
+        """The environment mid-episode (see "Snapshots" in the module docstring)."""
+        return {"engine": self._core.snapshot(), "extent": self._extent}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Puts the environment into ``state``, from ``state_dict()`` of an environment of the
+        same configuration; ``encircle.SnapshotError`` says what does not fit."""
+        engine = engine_snapshot(state, "encircle_v1")
+        extent = state.get("extent", self._extent)
+        if not isinstance(extent, float) or not extent > 0.0:
+            raise SnapshotError(f"state_dict()['extent'] must be a positive float, got {extent!r}")
+        self._core.restore(engine)
+        # The agents still in the episode are the engine's live pursuers (none before a reset).
+        alive = self._core.alive[0]
+        self.agents = [a for a in self.possible_agents if alive[self._index[a]]]
+        self._extent = extent
+        self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        # EzPickle alone would rebuild a fresh, un-reset environment from the arguments.
+        return {"render_mode": self.render_mode, **self.state_dict()}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # The configuration comes from the snapshot, not from the arguments: a scenario file
+        # that changed since would otherwise make a different environment.
+        config = _native.EnvBatch.from_snapshot(engine_snapshot(state, "encircle_v1")).config
+        self.__init__(render_mode=state.get("render_mode"), config=config)  # type: ignore[misc]
+        self.load_state_dict(state)
 
     def state(self) -> np.ndarray:
         """Global state for centralised critics: [x, y, cos chi, sin chi] of every pursuer,
