@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import BatchEnv, ConcurrentUseError, SnapshotError, encircle_v0
+from encircle import BatchEnv, ConcurrentUseError, SnapshotError, encircle_v1
 
 # Residual control, a wide collision radius and short episodes: 500 steps see collisions,
 # terminations, truncations and (for the batches) same-step autoresets.
@@ -42,7 +42,7 @@ def bits(value: Any) -> Any:
 
 
 def test_parallel_env_copies_step_to_the_same_bits():
-    env = encircle_v0.parallel_env(**CONFIG)
+    env = encircle_v1.parallel_env(**CONFIG)
     env.reset(seed=3)
     rng = np.random.default_rng(0)
 
@@ -51,7 +51,7 @@ def test_parallel_env_copies_step_to_the_same_bits():
 
     for _ in range(17):
         env.step(act(env.agents))
-    loaded = encircle_v0.parallel_env(**CONFIG)
+    loaded = encircle_v1.parallel_env(**CONFIG)
     loaded.load_state_dict(env.state_dict())
     copies = [loaded, pickle.loads(pickle.dumps(env)), copy.deepcopy(env)]
     for c in copies:
@@ -132,7 +132,7 @@ def test_a_snapshot_that_does_not_fit_says_why_and_changes_nothing():
         (BatchEnv(2, **{**CONFIG, "max_time": 20.0}), state, r"`max_time`: 10\.0 .*, 20\.0 here"),
         (BatchEnv(3, **CONFIG), state, "holds 2 environments, this env 3"),
         (BatchEnv(2, autoreset_mode="disabled", **CONFIG), state, "autoreset_mode"),
-        (encircle_v0.parallel_env(**CONFIG), state, "holds 2 environments, this env 1"),
+        (encircle_v1.parallel_env(**CONFIG), state, "holds 2 environments, this env 1"),
         (env, {"engine": b"not a snapshot"}, "not an encircle env snapshot"),
         (env, {"engine": data[:-7]}, "corrupt bytes"),
         (env, {"engine": data + b"\0"}, "1 bytes after the end"),
@@ -151,7 +151,7 @@ def test_a_snapshot_that_does_not_fit_says_why_and_changes_nothing():
 
 
 def test_a_fresh_env_round_trips_and_resets_like_the_original():
-    env = encircle_v0.parallel_env(n_pursuers=3, control="residual")
+    env = encircle_v1.parallel_env(n_pursuers=3, control="residual")
     twin = pickle.loads(pickle.dumps(env))
     assert twin.agents == []
     assert bits(twin.reset(seed=4)) == bits(env.reset(seed=4))

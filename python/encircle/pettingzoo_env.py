@@ -57,6 +57,20 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         self._needs_action = [mode != "analytic" for mode in self._core.control]
         self._ignored = IgnoredActions(self._core.control)
         self._actions = np.zeros((1, n))
+        c = self._core
+        # Row views of the engine's output buffers, which every step and restore writes in
+        # place: fetching them once saves nine attribute look-ups per step.
+        self._outputs = (
+            c.obs[0],
+            c.rewards[0],
+            c.terminated[0],
+            c.truncated[0],
+            c.collided[0],
+            c.min_distance[0],
+            c.accel[0],
+            c.law_accel[0],
+            c.saturated[0],
+        )
         space = observation_space(self._core.obs_dim)
         self.observation_spaces = dict.fromkeys(self.possible_agents, space)
         self.action_spaces = dict.fromkeys(self.possible_agents, action_space())
@@ -134,6 +148,10 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
                 raise ActionError(f"action for {agent!r}, which is done: act only for env.agents")
             if action is None:
                 continue
+            if type(action) is np.ndarray and action.shape == (1,):
+                # The usual form (a sample of the action space): no conversion needed.
+                self._actions[0, i] = action[0]
+                continue
             value = np.asarray(action, dtype=np.float64)
             if value.size != 1:
                 raise ActionError(
@@ -148,18 +166,11 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         self._ignored.check(self._actions)
         self._core.step(self._actions)
 
-        core = self._core
         # The engine wrote into its buffers without a copy; the observations are copied once
         # here, because the next step overwrites the buffer and a caller may keep them.
-        obs = core.obs[0].copy()
-        rew, term, trunc = (
-            core.rewards[0].tolist(),
-            core.terminated[0].tolist(),
-            core.truncated[0].tolist(),
-        )
-        coll, dist = core.collided[0].tolist(), core.min_distance[0].tolist()
-        accel, law = core.accel[0].tolist(), core.law_accel[0].tolist()
-        sat = core.saturated[0].tolist()
+        obs_out, *rest = self._outputs
+        obs = obs_out.copy()
+        rew, term, trunc, coll, dist, accel, law, sat = (x.tolist() for x in rest)
         observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
         for agent in self.agents:
             i = self._index[agent]
