@@ -105,8 +105,37 @@ def test_run_writes_metrics_and_figures(tmp_path: Path, capsys: pytest.CaptureFi
         assert_png(out / name)
     assert not list(out.glob("*.gif")), "no GIF without --gif"
     printed = capsys.readouterr().out
-    assert re.search(r"^min_distance\s+inf$", printed, re.MULTILINE), printed
+    assert re.search(r"^min_distance\s+inf m$", printed, re.MULTILINE), printed
+    assert re.search(r"^duration\s+5 s$", printed, re.MULTILINE), printed
+    assert re.search(r"^steady_accel\s+\S+ m/s\^2$", printed, re.MULTILINE), printed
+    assert re.search(r"^sliding_sign_changes_per_second\s+\S+ 1/s$", printed, re.MULTILINE)
+    assert re.search(r"^time_to_enclose\s+-$", printed, re.MULTILINE), "no unit without value"
+    assert re.search(r"^pursuers\s+6$", printed, re.MULTILINE), "counts have no unit"
     assert f"wrote {out / 'metrics.json'}" in printed
+
+
+def test_every_metric_has_one_unit_from_the_engine_or_the_cli() -> None:
+    engine = encircle.Trajectory.metric_units()
+    traj = encircle.Scenario("paper-six").run(duration=0.5)
+    assert list(engine) == list(traj.metrics()), "in the order of metrics()"
+    assert engine["min_distance"] == "m" and engine["mean_effort_l2"] == "m^2/s^3"
+    assert engine["saturation_fraction"] == "" and engine["collision"] == ""
+    units = cli.metric_units()
+    assert METRIC_KEYS - {"params"} <= units.keys()
+    assert not engine.keys() & cli.RUN_METRIC_UNITS.keys(), "each unit stated once"
+
+
+def test_one_gif_flag_each_run_and_reproduce(capsys: pytest.CaptureFixture[str]) -> None:
+    parser = cli.build_parser()
+    assert parser.parse_args(["run", "paper-six"]).gif is False
+    assert parser.parse_args(["run", "paper-six", "--gif"]).gif is True
+    assert parser.parse_args(["reproduce"]).gif is True
+    assert parser.parse_args(["reproduce", "--no-gif"]).gif is False
+    for argv in (["run", "paper-six", "--no-gif"], ["reproduce", "--gif"]):
+        with pytest.raises(SystemExit) as exit_info:
+            parser.parse_args(argv)
+        assert exit_info.value.code == 2
+        assert "unrecognized arguments" in capsys.readouterr().err
 
 
 def test_run_overrides_reach_the_law(tmp_path: Path) -> None:

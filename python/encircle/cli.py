@@ -2,7 +2,8 @@
 
 ``encircle run SCENARIO`` runs one scenario (a built-in name or a TOML file) under the
 sliding-mode law, prints its metrics and writes ``metrics.json`` and a figure (and a GIF with
-``--gif``). ``encircle reproduce`` does that for the four paper scenarios, with a progress bar.
+``--gif``). ``encircle reproduce`` does that for the four paper scenarios, with a progress bar
+and GIFs (``--no-gif`` skips them).
 ``encircle eval --controller C --scenario S --episodes N --seed K`` runs a Monte Carlo
 collision-rate evaluation (see :mod:`encircle.evaluation`). ``encircle train EXPERIMENT.toml``
 trains PPO policies as an experiment file says (see :mod:`encircle.experiment` and
@@ -35,6 +36,15 @@ DEFAULTS = encircle.EnvConfig()
 PAPER_SCENARIOS = ("paper-six", "paper-join", "swarm-10", "swarm-20")
 # The paper's Fig. 2 shows the joining scenario at these instants [s].
 JOIN_SNAPSHOT_TIMES = (0.0, 15.0, 35.0)
+# Units of the metrics that `run_scenario` adds to the engine's.
+RUN_METRIC_UNITS = {
+    "scenario": "",
+    "seed": "",
+    "dt": "s",
+    "initial_order": "",
+    "final_order": "",
+    "steady_accel": "m/s^2",
+}
 
 
 def _law_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -49,18 +59,25 @@ def _law_overrides(args: argparse.Namespace) -> dict[str, Any]:
     return changes
 
 
+def metric_units() -> dict[str, str]:
+    """The unit of every metric `run_scenario` returns ("" for names, counts, flags and
+    fractions): the engine's (:meth:`encircle.Trajectory.metric_units`) and those added here."""
+    return {**encircle.Trajectory.metric_units(), **RUN_METRIC_UNITS}
+
+
 def format_metrics(metrics: dict[str, Any]) -> str:
-    """The metrics as an aligned two-column table for the terminal."""
+    """The metrics as an aligned table for the terminal: name, value, unit."""
+    units = metric_units()
     width = max(len(k) for k in metrics)
     lines = []
     for key, value in metrics.items():
         if isinstance(value, float):
-            text = f"{value:.4g}"
+            text = f"{value:.4g} {units[key]}"
         elif value is None:
             text = "-"
         else:
-            text = str(value)
-        lines.append(f"{key:<{width}}  {text}")
+            text = f"{value} {units[key]}"
+        lines.append(f"{key:<{width}}  {text}".rstrip())
     return "\n".join(lines)
 
 
@@ -154,10 +171,15 @@ def _add_output_options(parser: argparse.ArgumentParser, default: Path | None) -
     )
 
 
-def _add_run_options(parser: argparse.ArgumentParser, out: Path) -> None:
+def _add_run_options(parser: argparse.ArgumentParser, out: Path, *, gif: bool) -> None:
+    """The options of `run` and `reproduce`; GIFs are written by default when `gif`, and the
+    one flag given switches them the other way."""
     _add_output_options(parser, out)
     parser.add_argument("--seed", type=_count(0), default=0, help="seed of random scenarios")
-    parser.add_argument("--gif", action="store_true", help="also write an animated GIF")
+    if gif:
+        parser.add_argument("--no-gif", dest="gif", action="store_false", help="skip the GIFs")
+    else:
+        parser.add_argument("--gif", action="store_true", help="also write an animated GIF")
     parser.add_argument("--mp4", action="store_true", help="also write an MP4 (needs ffmpeg)")
     parser.add_argument(
         "--collision-radius", type=float, help=f"[m], default {DEFAULTS.collision_radius:g}"
@@ -180,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "scenario", help=f"built-in ({', '.join(encircle.Scenario.builtin_names())}) or a TOML file"
     )
-    _add_run_options(run, Path("out"))
+    _add_run_options(run, Path("out"), gif=False)
     run.add_argument("--duration", type=float, help="simulated time [s] (scenario's default)")
     run.add_argument("--dt", type=float, help="physics step [s] (scenario's default)")
     run.add_argument("--n-pursuers", type=_count(1), help="number of pursuers (random scenarios)")
@@ -238,9 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep_parser(commands)
 
     reproduce = commands.add_parser("reproduce", help="the four paper scenarios, all outputs")
-    _add_run_options(reproduce, Path("out/reproduce"))
-    reproduce.set_defaults(gif=True)
-    reproduce.add_argument("--no-gif", dest="gif", action="store_false", help="skip the GIFs")
+    _add_run_options(reproduce, Path("out/reproduce"), gif=True)
     return parser
 
 
@@ -571,21 +591,23 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
     columns = [
         ("scenario", "scenario", "{}"),
         ("collision", "collision", "{}"),
-        ("min_distance", "min distance [m]", "{:.2f}"),
-        ("time_to_enclose", "time to enclose [s]", "{:.2f}"),
-        ("steady_accel", "steady a [m/s^2]", "{:.2f}"),
+        ("min_distance", "min distance", "{:.2f}"),
+        ("time_to_enclose", "time to enclose", "{:.2f}"),
+        ("steady_accel", "steady a", "{:.2f}"),
         ("saturation_fraction", "saturated", "{:.3f}"),
         ("repulsion_activations", "repulsion on", "{}"),
         ("rotation_reversals", "reversals", "{}"),
-        ("sliding_sign_changes_per_second", "S sign changes [1/s]", "{:.1f}"),
+        ("sliding_sign_changes_per_second", "S sign changes", "{:.1f}"),
         ("initial_order", "initial order", "{}"),
         ("final_order", "final order", "{}"),
     ]
+    units = metric_units()
+    titles = [f"{title} [{units[key]}]" if units[key] else title for key, title, _ in columns]
     body = (
         ["-" if row.get(key) is None else fmt.format(row[key]) for key, _, fmt in columns]
         for row in rows
     )
-    return markdown_table([title for _, title, _ in columns], body)
+    return markdown_table(titles, body)
 
 
 if __name__ == "__main__":

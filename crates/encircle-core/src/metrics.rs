@@ -231,6 +231,35 @@ pub struct EpisodeSummary {
     pub filter_infeasible_steps: u64,
 }
 
+impl EpisodeSummary {
+    /// The unit of each field, under its serialised name, in field order: SI, as the field
+    /// docs state them; "" for counts, flags and fractions. Displays of the metrics take their
+    /// units from here.
+    pub const UNITS: [(&'static str, &'static str); 21] = [
+        ("duration", "s"),
+        ("pursuers", ""),
+        ("collision_radius", "m"),
+        ("enclose_tolerance", "m"),
+        ("min_distance", "m"),
+        ("collision", ""),
+        ("first_collision_time", "s"),
+        ("colliding_pursuers", ""),
+        ("time_to_enclose", "s"),
+        ("mean_effort_l1", "m/s"),
+        ("mean_effort_l2", "m^2/s^3"),
+        ("mean_effort_excess", "m/s"),
+        ("saturation_fraction", ""),
+        ("repulsion_fraction", ""),
+        ("repulsion_activations", ""),
+        ("nearest_changes", ""),
+        ("rotation_reversals", ""),
+        ("sliding_sign_changes_per_second", "1/s"),
+        ("filter_intervention_rate", ""),
+        ("filter_mean_correction", "m/s^2"),
+        ("filter_infeasible_steps", ""),
+    ];
+}
+
 /// Folds per-pursuer metrics into an episode summary.
 pub fn summarize(
     agents: &[AgentMetrics],
@@ -389,5 +418,22 @@ mod tests {
         assert_eq!(s.filter_intervention_rate, 0.5);
         assert_eq!(s.filter_mean_correction, 10.0);
         assert_eq!(s.filter_infeasible_steps, 1);
+    }
+
+    #[test]
+    fn units_name_every_summary_field_once() {
+        let mut s = summarize(&[AgentMetrics::default()], 1.0, 5.0, 2.0);
+        // Absent times are left out when serialised; present ones name their fields.
+        s.first_collision_time = Some(0.5);
+        s.time_to_enclose = Some(0.5);
+        let fields: Vec<String> = toml::Table::try_from(&s).unwrap().keys().cloned().collect();
+        let mut named: Vec<String> = EpisodeSummary::UNITS
+            .iter()
+            .map(|(name, _)| (*name).to_owned())
+            .collect();
+        let mut fields = fields;
+        named.sort();
+        fields.sort();
+        assert_eq!(named, fields);
     }
 }

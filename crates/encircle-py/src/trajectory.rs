@@ -4,6 +4,7 @@ use encircle_core::metrics::{AgentMetrics, EpisodeSummary};
 use encircle_core::trajectory::Trajectory;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use pythonize::pythonize;
 
 /// A recorded run. Arrays are created once and shared (not copied) on attribute access.
@@ -98,6 +99,17 @@ impl PyTrajectory {
     /// minimum distance is inf, absent times are None).
     fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         Ok(pythonize(py, &self.summary)?)
+    }
+
+    /// The unit of each key of `metrics()`, in its order (SI; "" for counts, flags and
+    /// fractions).
+    #[staticmethod]
+    fn metric_units(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+        let units = PyDict::new(py);
+        for (name, unit) in EpisodeSummary::UNITS {
+            units.set_item(name, unit)?;
+        }
+        Ok(units)
     }
 
     /// The per-pursuer metrics as a list of dicts.
