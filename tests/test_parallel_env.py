@@ -179,3 +179,12 @@ def test_state_and_record(tmp_path):
 
     with Image.open(path) as gif:
         assert gif.size == (700, 700) and gif.n_frames > 1
+        gif.seek(0)
+        first = np.asarray(gif.convert("RGB"))
+        gif.seek(gif.n_frames - 1)
+        last = np.asarray(gif.convert("RGB"))
+    # The time stamp in the top-left corner changes from frame to frame; the scale bar at the
+    # bottom left does not.
+    assert (first[:40, :150] != last[:40, :150]).any()
+    np.testing.assert_array_equal(first[-40:, :150], last[-40:, :150])
+    assert (first[-10, 8:50] == 0).all()

@@ -238,3 +238,47 @@ def test_bad_constructor_arguments_raise_value_error(name: str, value: object) -
     with pytest.raises(ValueError, match=name) as info:
         Renderer(**{name: value})
     assert repr(value) in str(info.value)
+
+
+def test_scale_bar_is_a_round_length_in_metres(renderer: Renderer) -> None:
+    from encircle.render import TEXT_RGB, _scale_bar_length
+
+    assert [_scale_bar_length(m) for m in (175.0, 1.2, 0.3, 4999.0, 5.0)] == [
+        100.0,
+        1.0,
+        0.2,
+        2000.0,
+        5.0,
+    ]
+    # 1 px per metre and a quarter of 700 px is 175 m, so the bar spans 100 px from column 8,
+    # just above the bottom margin of 8 px.
+    bg = renderer.background
+    black = np.array(TEXT_RGB, np.uint8)
+    assert (bg[689, 8:108] == black).all()
+    assert not (bg[689, 108:120] == black).all(axis=1).any()
+    # Its label "100 m" is written above it.
+    label = (bg[660:686, 8:80] == black).all(axis=2)
+    assert 20 < label.sum() < 0.5 * label.size
+    wider = Renderer(width=700, height=700, extent=3500.0)
+    assert (wider.background[689, 8:108] == black).all()  # 1000 m at 0.1 px/m
+    assert not (wider.background[689, 108:120] == black).all(axis=1).any()
+
+
+def test_stamp_time_writes_the_time_in_the_corner_with_two_colours() -> None:
+    from encircle.render import stamp_time
+
+    r = Renderer(width=300, height=200, extent=100.0)
+    a = stamp_time(r.background.copy(), 1.25)
+    b = stamp_time(r.background.copy(), 12.5)
+    corner = (slice(0, 40), slice(0, 150))
+    assert (a[corner] != r.background[corner]).any()
+    assert (a[corner] != b[corner]).any(), "the stamp shows the time"
+    np.testing.assert_array_equal(a[60:], r.background[60:])  # nowhere else
+    colours = {tuple(c) for c in a[corner].reshape(-1, 3)}
+    assert colours <= {(0, 0, 0), (255, 255, 255)} | {
+        tuple(c) for c in r.background[corner].reshape(-1, 3)
+    }
+    with pytest.raises(ValueError, match="time"):
+        stamp_time(r.background.copy(), -1.0)
+    with pytest.raises(ValueError, match="frame"):
+        stamp_time(np.zeros((10, 10)), 1.0)

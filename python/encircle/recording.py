@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from encircle.parallel_env import EncircleParallelEnv
+from encircle.render import stamp_time
 from encircle.video import save_video
 
 __all__ = ["record_episode"]
@@ -28,20 +29,28 @@ def record_episode(
     """Runs one episode of `env` (built with ``render_mode="rgb_array"``) and writes its frames.
 
     `policy(agent, observation)` gives each live agent's action; by default analytic pursuers
-    get none and learned ones a zero action. The file type follows the suffix (.gif or .mp4).
+    get none and learned ones a zero action. Each frame shows the simulated time (``t = 12.34
+    s``) and a scale bar in metres. The file type follows the suffix (.gif or .mp4).
     """
     if env.render_mode != "rgb_array":
         raise ValueError(
             f"record_episode needs an env made with render_mode='rgb_array', "
             f"not {env.render_mode!r}"
         )
+    core = env.core
+    # Simulated time [s] of the current decision.
+    decision_dt = core.substeps * core.dt
+
+    def frame() -> np.ndarray:
+        return stamp_time(env.render(), core.elapsed[0] * decision_dt)
+
     observations, _ = env.reset(seed=seed)
-    frames = [env.render()]
+    frames = [frame()]
     while env.agents and len(frames) < max_frames:
         if policy is None:
             actions = {a: np.zeros(1, dtype=np.float32) for a in env.agents}
         else:
             actions = {a: policy(a, observations[a]) for a in env.agents}
         observations, *_ = env.step(actions)
-        frames.append(env.render())
+        frames.append(frame())
     return save_video(frames, path, fps=fps or env.metadata["render_fps"])

@@ -11,18 +11,26 @@ filled disk in its palette colour and a dark heading tick. Everything per frame 
 precomputed pixel-offset stencils with vectorised numpy indexing, so a 700x700 frame with 20
 pursuers costs a fraction of a millisecond (``benchmarks/bench_render.py`` measures it).
 
-Only numpy is needed to draw; :func:`encircle.video.save_video` writes the frames to a file.
+The background carries a scale bar in metres; :func:`stamp_time` writes the simulated time into
+a frame. Pillow draws their text (without anti-aliasing, so frames stay flat-coloured and GIFs
+keep exact colours); :func:`encircle.video.save_video` writes the frames to a file.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from numbers import Real
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Renderer"]
+from encircle.extras import needed
+
+with needed("encircle.render"):
+    from PIL import Image, ImageDraw, ImageFont
+
+__all__ = ["Renderer", "stamp_time"]
 
 BACKGROUND_RGB = (255, 255, 255)
 GRID_RGB = (232, 232, 232)
@@ -50,6 +58,54 @@ _TICK_BEYOND_DISK_PX = 9.0
 _TARGET_ARM_PX = 8
 _DASH_PERIOD_PX = 16.0
 _DASH_ON_FRACTION = 0.6
+TEXT_RGB = (0, 0, 0)
+_TEXT_PX = 16
+_MARGIN_PX = 8
+# The scale bar is the longest of 1, 2 or 5 x 10^k m that fits in this share of the width.
+_SCALE_BAR_FRACTION = 0.25
+_SCALE_BAR_THICKNESS_PX = 3
+
+
+@functools.cache
+def _font() -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
+    return ImageFont.load_default(size=_TEXT_PX)
+
+
+def _scale_bar_length(metres: float) -> float:
+    """The longest 1, 2 or 5 x 10^k [m] not above `metres` (> 0)."""
+    power = 10.0 ** math.floor(math.log10(metres))
+    return max(m * power for m in (1.0, 2.0, 5.0) if m * power <= metres)
+
+
+def _draw_text(frame: NDArray[np.uint8], xy: tuple[int, int], text: str, *, box: bool) -> None:
+    """Writes `text` in black with its top-left corner at pixel `xy` (column, row) into the
+    frame, on a white box when `box` (so it stays legible over pursuers and grid)."""
+    image = Image.fromarray(frame)
+    draw = ImageDraw.Draw(image)
+    # Aliased glyphs: two colours only, so GIFs keep each frame's exact palette.
+    draw.fontmode = "1"
+    if box:
+        left, top, right, bottom = draw.textbbox(xy, text, font=_font())
+        draw.rectangle((left - 3, top - 2, right + 3, bottom + 2), fill=BACKGROUND_RGB)
+    draw.text(xy, text, fill=TEXT_RGB, font=_font())
+    frame[...] = np.asarray(image)
+
+
+def stamp_time(frame: NDArray[np.uint8], time: float) -> NDArray[np.uint8]:
+    """Writes the simulated time [s] as ``t = 12.34 s`` into the top-left corner of an RGB
+    ``(H, W, 3)`` uint8 frame, in place, and returns the frame."""
+    t = _check_real("time", time, positive=False)
+    if not (isinstance(frame, np.ndarray) and frame.dtype == np.uint8 and frame.ndim == 3):
+        raise ValueError(f"frame must be a (H, W, 3) uint8 array, got {type(frame).__name__}")
+    # Only the corner goes through Pillow: copying whole frames would cost more than drawing them.
+    rows, cols = (
+        min(frame.shape[0], 2 * (_MARGIN_PX + _TEXT_PX)),
+        min(frame.shape[1], 14 * _TEXT_PX),
+    )
+    corner = np.ascontiguousarray(frame[:rows, :cols])
+    _draw_text(corner, (_MARGIN_PX, _MARGIN_PX), f"t = {t:.2f} s", box=True)
+    frame[:rows, :cols] = corner
+    return frame
 
 
 def _check_int(name: str, value: object, *, minimum: int) -> int:
@@ -149,7 +205,8 @@ class Renderer:
             by :meth:`reset` and whenever the number of pursuers changes.
 
     A light grid every 100 m (in the target frame) gives a sense of scale; it is left out when its
-    lines would be closer than 10 px.
+    lines would be closer than 10 px. A scale bar in the bottom-left corner, labelled in metres,
+    spans the longest 1, 2 or 5 x 10^k m that fits in a quarter of the width.
     """
 
     def __init__(
@@ -415,4 +472,16 @@ class Renderer:
         marker = (np.concatenate([bar, side, disk_r]), np.concatenate([side, bar, disk_c]))
         centre = (np.array([math.floor(0.5 * h)]), np.array([math.floor(0.5 * w)]))
         self._paint(_as_void(img).reshape(-1), *centre, marker, np.array([TARGET_RGB], np.uint8))
+        self._draw_scale_bar(img)
         return img
+
+    def _draw_scale_bar(self, img: NDArray[np.uint8]) -> None:
+        """A bar of a round length [m] with its label above it, in the bottom-left corner."""
+        length_m = _scale_bar_length(_SCALE_BAR_FRACTION * self._width / self._scale)
+        length_px = round(length_m * self._scale)
+        left = _MARGIN_PX
+        bottom = self._height - _MARGIN_PX
+        top = bottom - _SCALE_BAR_THICKNESS_PX
+        img[max(top, 0) : max(bottom, 0), left : left + length_px] = TEXT_RGB
+        label = f"{length_m:g} m"
+        _draw_text(img, (left, top - _TEXT_PX - 4), label, box=False)
