@@ -1,12 +1,15 @@
 """Compare the sliding-mode law, the no-avoidance law and learned policies on held-out seeds.
 
     python examples/compare.py --policy docs/results/residual.safetensors \\
-        --policy runs/direct/policy.safetensors --episodes 500 --seed 10000 --out docs/results
+        --policy runs/direct/policy.safetensors --episodes 500 --seed 10000 --out out/compare
 
 Every controller runs the same seeded ``random-annulus`` episodes (120 s, collision radius 5 m).
 Writes ``comparison.md`` (the table), ``comparison.json`` (the reports) and three plots: the
-collision rate with Wilson 95% intervals, a histogram of the minimum separation and the CDF of
-the time to enclose, each file written atomically. Policies are loaded in the safe format of
+collision rate with Wilson 95% intervals, a histogram of the minimum separation and the
+empirical CDF of the time to enclose over all episodes (so episodes that never enclose keep it
+below 1). The files go into a fresh folder (default ``out/compare``) that appears only once all
+of them are written (:func:`encircle.atomic.output_folder`); an existing folder is refused
+unless ``--overwrite``, which replaces it whole. Policies are loaded in the safe format of
 :mod:`encircle.policy`, without executing anything from the files.
 """
 
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +28,7 @@ from tqdm import tqdm
 
 from encircle import atomic, evaluation
 from encircle.config import env_config
+from encircle.exceptions import OutputError
 
 
 def _axes() -> tuple[Figure, Axes]:
@@ -68,19 +73,27 @@ def plot_comparison(
     ax.legend(fontsize=8)
     _save(fig, out / "min_separation.png", paths)
 
-    fig, ax = _axes()
-    for name in names:
-        times = [r.time_to_enclose for r in records[name]]
-        done = np.sort([t for t in times if t is not None])
-        frac = np.arange(1, done.size + 1) / len(times)
-        ax.step(np.concatenate([[0.0], done]), np.concatenate([[0.0], frac]), label=name)
-    ax.set_xlabel("time to enclose [s]")
-    ax.set_ylabel("fraction of episodes enclosed")
-    ax.set_xlim(0, reports[0]["max_time"])
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=8)
+    fig = time_to_enclose_figure(records, reports[0]["max_time"])
     _save(fig, out / "time_to_enclose.png", paths)
     return paths
+
+
+def time_to_enclose_figure(
+    records: dict[str, list[evaluation.EpisodeRecord]], max_time: float
+) -> Figure:
+    """The empirical CDF of the time to enclose [s] of each controller over all its episodes."""
+    fig, ax = _axes()
+    for name, recs in records.items():
+        # An episode that never encloses counts at t = inf: past every time shown, it keeps
+        # the curve below 1, as it keeps the fraction of episodes enclosed below 1.
+        times = [math.inf if r.time_to_enclose is None else r.time_to_enclose for r in recs]
+        ax.ecdf(times, label=name)
+    ax.set_xlabel("time to enclose [s]")
+    ax.set_ylabel("fraction of episodes enclosed")
+    ax.set_xlim(0, max_time)
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=8)
+    return fig
 
 
 def main() -> None:
@@ -101,8 +114,16 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=10000, help="first held-out seed")
     parser.add_argument("--max-time", type=float, help="[s], default EnvConfig's")
     parser.add_argument("--collision-radius", type=float, help="[m], default EnvConfig's")
-    parser.add_argument("--out", type=Path, default=Path("docs/results"))
+    parser.add_argument("--out", type=Path, default=Path("out/compare"), help="a new output folder")
+    parser.add_argument(
+        "--overwrite", action="store_true", help="replace the output folder if it exists"
+    )
     args = parser.parse_args()
+    try:
+        # Refused before the episodes run, not after.
+        atomic.check_output_folder(args.out, overwrite=args.overwrite)
+    except OutputError as err:
+        parser.error(str(err))
 
     seeds = list(range(args.seed, args.seed + args.episodes))
     controllers = [evaluation.load_controller(c) for c in ("sliding-mode", "no-avoidance")]
@@ -127,13 +148,14 @@ def main() -> None:
                     collision_radius=episodes.collision_radius,
                 )
             )
-    args.out.mkdir(parents=True, exist_ok=True)
     table = evaluation.report_markdown(reports)
-    atomic.write_text(args.out / "comparison.md", table)
-    atomic.write_text(args.out / "comparison.json", json.dumps(reports, indent=2) + "\n")
     print(table)
-    for path in plot_comparison(reports, records, args.out):
-        print(f"wrote {path}")
+    with atomic.output_folder(args.out, overwrite=args.overwrite) as staging:
+        atomic.write_text(staging / "comparison.md", table)
+        atomic.write_text(staging / "comparison.json", json.dumps(reports, indent=2) + "\n")
+        figures = plot_comparison(reports, records, staging)
+    for name in ["comparison.md", "comparison.json", *(f.name for f in figures)]:
+        print(f"wrote {args.out / name}")
 
 
 if __name__ == "__main__":
