@@ -162,6 +162,49 @@ def test_overview_thins_long_runs_but_keeps_the_closest_approach():
     assert np.min(curve.get_ydata()) == 0.5
 
 
+def test_overview_of_many_pursuers_shows_bands_and_the_closest_pair():
+    traj = make_traj(n=12, nearest={3: 2, 7: 6})
+    # P6 and P9 (indices 5 and 8) meet once, the run's closest approach.
+    dip = 120
+    traj.states[dip, 8, :2] = traj.states[dip, 5, :2] + [0.5, 0.0]
+    traj.min_distance[dip] = 0.5
+    fig = plotting.plot_overview(traj, collision_radius=5.0)
+    acc = axis_with_ylabel(fig, "a_i")
+    assert [line.get_label() for line in acc.lines] == ["median", "P6, median", "P9, median"]
+    np.testing.assert_allclose(
+        line_labelled(acc, "P6, median").get_ydata(),
+        plotting._band_quantiles(traj.times[:-1], traj.accel[:, 5:6])[1][2],
+    )
+    assert len(acc.collections) == 2  # the 25-75% and 5-95% bands
+    assert "t = 6.0 s" in acc.get_legend().get_title().get_text()
+    centres, median = (np.asarray(v) for v in line_labelled(acc, "median").get_data())
+    k = np.searchsorted(traj.times[:-1], centres[10])
+    # Each bin's median pools every pursuer's samples in it.
+    lo, hi = k - 1, k + 1
+    assert np.min(traj.accel[lo:hi]) <= median[10] <= np.max(traj.accel[lo:hi])
+    psi = axis_with_ylabel(fig, "psi")
+    assert [line.get_label() for line in psi.lines][-1] == "$\\psi$ P6-P9"
+    # The band of |psi| exists only while some pursuer has a nearest colliding pursuer.
+    centres, median = (np.asarray(v) for v in line_labelled(psi, "median").get_data())
+    active = (centres > traj.times[len(traj.times) // 3] + 0.2) & (
+        centres < traj.times[2 * len(traj.times) // 3] - 0.2
+    )
+    assert np.isfinite(median[active]).all() and (median[active] >= 0).all()
+    assert np.isnan(median[centres < traj.times[len(traj.times) // 3] - 0.2]).all()
+
+
+def test_band_quantiles_pool_the_samples_of_each_bin():
+    t = np.arange(600.0)
+    y = np.stack([t, -t, np.full_like(t, np.nan)], axis=1)
+    centres, q = plotting._band_quantiles(t, y)
+    assert len(centres) == plotting.BAND_BINS == q.shape[1]
+    # Bin 0 holds samples 0 and 1 of both finite columns: 0, 1, 0, -1.
+    assert centres[0] == 0.5
+    np.testing.assert_allclose(q[:, 0], np.quantile([0, 1, 0, -1], plotting.BAND_QUANTILES))
+    _, empty = plotting._band_quantiles(t, np.full((600, 2), np.nan))
+    assert np.isnan(empty).all()
+
+
 def test_snapshots_one_panel_per_time_and_clip_past_the_end(tmp_path):
     path = tmp_path / "snap.png"
     traj = make_traj(steps=200, dt=0.05)

@@ -52,6 +52,12 @@ DPI = 120
 MAX_PLOT_POINTS = 4000
 MAX_FRAMES = 600
 MAX_PAIR_LEGEND = 16
+# Beyond this many pursuers one line each makes panels (c) and (d) a tangle: they show bands of
+# quantiles over the pursuers instead, with the closest pair drawn on top.
+MAX_PURSUER_LINES = 10
+# Time bins of those bands; each pools every pursuer's samples in it.
+BAND_BINS = 300
+BAND_QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 ANIMATION_DPI = 80
 _LINESTYLES = ("-", "--", ":", "-.")
 
@@ -87,6 +93,12 @@ def plot_overview(
     (d) minimum inter-pursuer distance with ``collision_radius`` [m] dashed, and the angular
     spacing psi_ij of every pair in which P_j was ever the nearest colliding pursuer of P_i.
     The figure has six axes: (b) and (d) are each split into two stacked axes.
+
+    With more than ``MAX_PURSUER_LINES`` pursuers, (c) and the lower half of (d) show the
+    median, 25-75% and 5-95% bands over all pursuers' samples in each of ``BAND_BINS`` time
+    bins (in (d), of |psi| between each pursuer and its nearest colliding pursuer, while it has
+    one), and over them the two pursuers of the closest approach in their colours: in (c) their
+    median in each bin, in (d) their psi_ij.
     """
     run = _load(traj)
     n = run.states.shape[1]
@@ -118,10 +130,21 @@ def plot_overview(
     ax_slide.set_ylabel("$S_i$ [m/s]")
     ax_slide.set_xlabel("time [s]")
 
-    _plot_series(ax_acc, t_step, run.accel, colours)
+    many = n > MAX_PURSUER_LINES
+    if many:
+        pair = _closest_pair(run)
+        _draw_band(ax_acc, t_step, run.accel)
+        for i in pair:
+            # Its median in each bin: a chattering pursuer's own samples would cover the band.
+            centres, q = _band_quantiles(t_step, run.accel[:, i : i + 1])
+            ax_acc.plot(centres, q[2], color=colours[i], lw=1.2, label=f"{_label(i)}, median")
+        ax_acc.legend(loc="lower left", fontsize=8, ncols=2, title=_pair_title(run))
+        ax_acc.set_title(f"(c) Lateral accelerations: bands over the {n} pursuers")
+    else:
+        _plot_series(ax_acc, t_step, run.accel, colours)
+        ax_acc.set_title("(c) Lateral accelerations")
     ax_acc.set_ylabel("$a_i$ [m/s$^2$]")
     ax_acc.set_xlabel("time [s]")
-    ax_acc.set_title("(c) Lateral accelerations")
 
     _plot_series(ax_dist, run.times, run.min_distance[:, None], ["k"])
     ax_dist.axhline(
@@ -135,7 +158,10 @@ def plot_overview(
     ax_dist.set_ylim(bottom=0.0)
     ax_dist.set_ylabel("$r_{ij}^{\\min}$ [m]")
     ax_dist.set_title("(d) Inter-pursuer distances and angular spacings")
-    _draw_spacings(ax_psi, run, colours)
+    if many:
+        _draw_spacing_band(ax_psi, run, colours, pair)
+    else:
+        _draw_spacings(ax_psi, run, colours)
     ax_psi.set_xlabel("time [s]")
 
     for ax in (ax_err, ax_slide, ax_acc, ax_dist, ax_psi):
@@ -558,6 +584,73 @@ def _draw_spacings(ax: Axes, run: _Run, colours: Sequence[Colour]) -> None:
     else:
         # A legend that long would be wider than the plot and still unreadable.
         ax.set_title(f"{len(pairs)} pairs, coloured by $P_i$", fontsize=8, loc="right")
+
+
+def _closest_pair(run: _Run) -> tuple[int, int]:
+    """The two pursuers closest together at the sample of the smallest separation."""
+    k = int(np.argmin(run.min_distance))
+    xy = run.states[k, :, :2]
+    gaps = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    np.fill_diagonal(gaps, np.inf)
+    i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+    return int(min(i, j)), int(max(i, j))
+
+
+def _pair_title(run: _Run) -> str:
+    k = int(np.argmin(run.min_distance))
+    return f"closest pair, at t = {run.times[k]:.1f} s"
+
+
+def _band_quantiles(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bin centres [s] and the ``BAND_QUANTILES`` (rows) of the finite samples of all columns
+    of ``y`` in each of about ``BAND_BINS`` time bins (NaN for a bin without any)."""
+    starts = np.unique(np.linspace(0, len(t), BAND_BINS, endpoint=False).astype(int))
+    ends = np.append(starts[1:], len(t))
+    centres = 0.5 * (t[starts] + t[ends - 1])
+    out = np.full((len(BAND_QUANTILES), len(starts)), np.nan)
+    for b, (lo, hi) in enumerate(zip(starts, ends, strict=True)):
+        samples = y[lo:hi].ravel()
+        samples = samples[np.isfinite(samples)]
+        if samples.size:
+            out[:, b] = np.quantile(samples, BAND_QUANTILES)
+    return centres, out
+
+
+def _draw_band(ax: Axes, t: np.ndarray, y: np.ndarray) -> None:
+    """The median and the 25-75% and 5-95% bands of ``y``'s columns over time."""
+    centres, q = _band_quantiles(np.asarray(t, dtype=float), np.asarray(y, dtype=float))
+    ax.fill_between(centres, q[0], q[4], color="0.75", lw=0, label="5-95%")
+    ax.fill_between(centres, q[1], q[3], color="0.5", lw=0, label="25-75%")
+    ax.plot(centres, q[2], color="k", lw=1.2, label="median")
+
+
+def _draw_spacing_band(
+    ax: Axes, run: _Run, colours: Sequence[Colour], pair: tuple[int, int]
+) -> None:
+    """Bands of |psi| between each pursuer and its nearest colliding pursuer, and psi_ij of
+    the closest pair over the whole run."""
+    nearest = np.asarray(run.nearest)
+    theta = np.asarray(run.los_angle, dtype=float)[:-1]
+    partner = np.take_along_axis(theta, np.maximum(nearest, 0), axis=1)
+    spacing = np.where(nearest >= 0, np.abs(wrap_angle(theta - partner)), np.nan)
+    ax.set_ylabel("$|\\psi_{iC_i}|$, $\\psi_{ij}$ [rad]")
+    ax.set_ylim(-np.pi, np.pi)
+    ax.set_yticks([-np.pi, -np.pi / 2, 0, np.pi / 2, np.pi])
+    ax.set_yticklabels(["$-\\pi$", "$-\\pi/2$", "0", "$\\pi/2$", "$\\pi$"])
+    ax.axhline(0.0, color="0.6", lw=0.8, zorder=0)
+    if np.isfinite(spacing).any():
+        _draw_band(ax, run.times[:-1], spacing)
+    i, j = pair
+    psi = wrap_angle(theta[:, i] - theta[:, j])
+    tt, yy = _envelope(run.times[:-1], psi[:, None])
+    tt, yy = _break_wraps(tt, yy[:, 0])
+    ax.plot(tt, yy, color=colours[i], lw=1.0, label=f"$\\psi$ {_label(i)}-{_label(j)}")
+    ax.legend(loc="lower left", fontsize=7, ncols=4)
+    ax.set_title(
+        "bands: |spacing| to the nearest colliding pursuer, while there is one",
+        fontsize=8,
+        loc="right",
+    )
 
 
 def _break_wraps(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
