@@ -1,7 +1,7 @@
 """Compare the sliding-mode law, the no-avoidance law and learned policies on held-out seeds.
 
-    python examples/compare.py --policy docs/results/residual.safetensors \\
-        --policy runs/direct/policy.safetensors --episodes 500 --seed 10000 --out out/compare
+    python examples/compare.py --policy docs/results/policies/residual-s0.safetensors \\
+        --policy docs/results/policies/direct-s0.safetensors --episodes 500 --seed 10000
 
 Every controller runs the same seeded ``random-annulus`` episodes (120 s, collision radius 5 m).
 Writes ``comparison.md`` (the table), ``comparison.json`` (the reports) and three plots: the

@@ -103,7 +103,8 @@ def test_policy_records_do_not_depend_on_the_batch():
     pytest.importorskip("safetensors")
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "docs" / "results" / "direct.safetensors"
+    root = Path(__file__).resolve().parents[1]
+    path = root / "docs" / "results" / "policies" / "direct-s0.safetensors"
     controller = evaluation.load_controller(str(path))
     kw = {"n_pursuers": 1, "max_time": 20.0}
     one = evaluation.run_episodes(controller, [0, 1, 2, 3, 4], batch=1, **kw)

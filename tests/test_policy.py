@@ -250,13 +250,13 @@ def test_observation_normalisation_is_applied_as_vecnormalize_does(tmp_path: Pat
 
 
 def test_committed_policies_are_in_the_safe_format() -> None:
+    policies = ROOT / "docs" / "results" / "policies"
     for name in ("residual", "direct"):
-        path = ROOT / "docs" / "results" / f"{name}.safetensors"
-        controller = evaluation.load_controller(str(path))
-        assert controller.name == name and controller.env_config["control"] == name
+        controller = evaluation.load_controller(str(policies / f"{name}-s0.safetensors"))
+        assert controller.env_config["control"] == name
         actions = controller.policy.act(observations(10))
         assert actions.shape == (10, 1) and np.all(np.abs(actions) <= 1.0)
-    assert not list((ROOT / "docs" / "results").glob("*.zip"))
+    assert not list((ROOT / "docs").rglob("*.zip"))
 
 
 @pytest.mark.parametrize("kind", ["residual", "direct"])
