@@ -352,3 +352,60 @@ def test_untrained_residual_is_the_law_whatever_the_options() -> None:
     )
     obs = model.get_env().reset()
     assert not model.predict(obs, deterministic=True)[0].any()
+
+
+def test_update_threads_act_in_the_update_only(tmp_path, monkeypatch) -> None:
+    """torch runs on update_threads inside each PPO update and on torch_threads in the
+    rollouts (and after training); without update_threads the update keeps torch_threads."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    seen: dict[str, set[int]] = {"update": set(), "rollout": set()}
+    update = PPO.train
+
+    def recording_train(self) -> None:
+        seen["update"].add(torch.get_num_threads())
+        update(self)
+
+    class RolloutThreads(BaseCallback):
+        def _on_step(self) -> bool:
+            seen["rollout"].add(torch.get_num_threads())
+            return True
+
+    monkeypatch.setattr(PPO, "train", recording_train)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for update_threads, expected in ((2, {2}), (None, {1})):
+            seen["update"].clear()
+            seen["rollout"].clear()
+            model, _ = training.build(update_threads=update_threads, **SMALL)
+            model.learn(384, callback=RolloutThreads())
+            assert seen == {"update": expected, "rollout": {1}}
+            assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(threads)
+    with pytest.raises(ConfigError, match="update_threads = 0 must be >= 1"):
+        training.experiment_of("t", None, {"update_threads": 0})
+
+
+def test_progress_bar_counts_the_decisions_trained(tmp_path, capsys) -> None:
+    """`encircle train` says that it rounds the budget up to whole rollouts, and its bar's
+    total is the rounded budget, reached at the end: 1000 decisions asked, 3 rollouts of
+    2 x 6 x 32 = 384 trained."""
+    from tqdm import tqdm
+
+    source = tmp_path / "tiny.toml"
+    source.write_text(TINY)
+    out = tmp_path / "run"
+    args = ["train", str(source), "--out", str(out), "--no-tensorboard", "--seeds", "0"]
+    assert cli.main([*args, "--set", "evaluation.episodes=0", "--set", "checkpoints=0"]) == 0
+    trained = json.loads((out / "s0" / "policy.json").read_text())["timesteps"]
+    assert trained == 1152
+    captured = capsys.readouterr()
+    assert "x 1152 pursuer-decisions (timesteps 1000 rounded up to 3 whole rollouts of 384)" in (
+        captured.out
+    )
+    final = captured.err.replace("\r", "\n").strip().splitlines()[-1]
+    count = tqdm.format_sizeof(trained)
+    assert "100%" in final and f" {count}/{count} " in final, final

@@ -425,9 +425,10 @@ def train_command(args: argparse.Namespace) -> list[Path]:
         exp = exp.with_changes(changes)
     out = args.out if args.out is not None else Path("runs") / args.experiment.stem
     atomic.check_output_folder(out, overwrite=args.overwrite)
+    rounded = f"timesteps {exp.timesteps} rounded up to " if exp.budget != exp.timesteps else ""
     print(
         f"training {len(exp.seeds)} seed(s) x {exp.budget} pursuer-decisions "
-        f"({exp.budget // exp.rollout} rollouts of {exp.rollout}) into {out}"
+        f"({rounded}{exp.budget // exp.rollout} whole rollouts of {exp.rollout}) into {out}"
     )
     written = training.run_experiment(
         exp,

@@ -7,6 +7,7 @@ the key; the defaults are the fields' defaults below, stated nowhere else)::
     seeds = [0, 1, 2]            # training seeds, one policy each
     checkpoints = 4              # safe-format checkpoints during a run (0: none)
     torch_threads = 1            # torch's intra-op threads
+    update_threads = 2           # torch's threads during the PPO update (absent: torch_threads)
     env_threads = 1              # the engine's worker threads (0: all cores)
 
     [env]                        # an encircle.EnvConfig table (EnvConfig.fields() lists it);
@@ -191,6 +192,9 @@ class Experiment:
     checkpoints: int = 4
     #: torch's intra-op threads (1: on a small machine torch and the engine do not compete).
     torch_threads: int = 1
+    #: torch's intra-op threads during each PPO update, when the engine is idle; absent:
+    #: torch_threads.
+    update_threads: int | None = None
     #: The engine's worker threads (0: all cores).
     env_threads: int = 1
 
@@ -201,6 +205,8 @@ class Experiment:
         _at_least("timesteps", self.timesteps, 1)
         _at_least("checkpoints", self.checkpoints, 0)
         _at_least("torch_threads", self.torch_threads, 1)
+        if self.update_threads is not None:
+            _at_least("update_threads", self.update_threads, 1)
         if (
             not self.seeds
             or any(s < 0 for s in self.seeds)
@@ -246,6 +252,7 @@ class Experiment:
             "seeds": list(self.seeds),
             "checkpoints": self.checkpoints,
             "torch_threads": self.torch_threads,
+            "update_threads": self.update_threads,
             "env_threads": self.env_threads,
             "env": env,
             "controller": dataclasses.asdict(self.controller),

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
@@ -47,7 +48,7 @@ from encircle.config import EnvConfig
 from encircle.exceptions import UnknownKeywordError
 from encircle.experiment import ControllerTable, EvaluationTable, Experiment, PPOTable
 
-__all__ = ["build", "experiment_of", "run_experiment", "train"]
+__all__ = ["ThreadedPPO", "build", "experiment_of", "ppo_arguments", "run_experiment", "train"]
 
 
 def experiment_of(
@@ -56,7 +57,7 @@ def experiment_of(
     """`experiment` (None: the defaults) with flat keywords applied, each routed to its table:
     ``control`` (the mode) and the fields of ``[controller]``, ``[ppo]`` and ``[evaluation]``,
     ``timesteps``,
-    ``checkpoints``, ``torch_threads``, ``env_threads``, ``config`` (an
+    ``checkpoints``, ``torch_threads``, ``update_threads``, ``env_threads``, ``config`` (an
     :class:`encircle.EnvConfig` replacing ``[env]``) and the keywords of
     :class:`encircle.EnvConfig`."""
     experiment = experiment or Experiment()
@@ -71,7 +72,7 @@ def experiment_of(
         "ppo": PPOTable.__dataclass_fields__,
         "evaluation": EvaluationTable.__dataclass_fields__,
     }
-    top = {"timesteps", "checkpoints", "torch_threads", "env_threads"}
+    top = {"timesteps", "checkpoints", "torch_threads", "update_threads", "env_threads"}
     env_fields = {name for name, *_ in EnvConfig.fields()}
     changes: dict[str, Any] = {}
     for key, value in keywords.items():
@@ -103,7 +104,6 @@ def build(
     TensorBoard logs when given.
     """
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from encircle.sb3 import EncircleVecEnv
@@ -117,25 +117,11 @@ def build(
     if c.obs_normalization:
         env = VecNormalize(env, norm_obs=True, norm_reward=False, gamma=p.gamma)
     env.seed(seed)
-    model = PPO(
+    model = ThreadedPPO(
         "MlpPolicy",
         env,
-        n_steps=p.n_steps,
-        batch_size=p.batch_size,
-        n_epochs=p.n_epochs,
-        learning_rate=p.learning_rate,
-        gamma=p.gamma,
-        gae_lambda=p.gae_lambda,
-        clip_range=p.clip_range,
-        ent_coef=p.ent_coef,
-        vf_coef=p.vf_coef,
-        max_grad_norm=p.max_grad_norm,
-        target_kl=p.target_kl,
-        policy_kwargs={
-            "log_std_init": c.initial_log_std,
-            "net_arch": list(p.net_arch),
-            "activation_fn": getattr(torch.nn, p.activation),
-        },
+        update_threads=exp.update_threads,
+        **ppo_arguments(exp),
         tensorboard_log=str(Path(out) / "tensorboard") if out is not None else None,
         seed=seed,
         device="cpu",
@@ -153,6 +139,33 @@ def build(
         "rollout": exp.rollout,
     }
     return model, meta
+
+
+def ppo_arguments(experiment: Experiment) -> dict[str, Any]:
+    """The keyword arguments of stable-baselines3's ``PPO`` that `experiment` sets (``[ppo]``
+    and the policy's initial noise), for :func:`build` and for any other pipeline that must
+    train with the same settings (``benchmarks/training_throughput.py``)."""
+    import torch
+
+    p = experiment.ppo
+    return {
+        "n_steps": p.n_steps,
+        "batch_size": p.batch_size,
+        "n_epochs": p.n_epochs,
+        "learning_rate": p.learning_rate,
+        "gamma": p.gamma,
+        "gae_lambda": p.gae_lambda,
+        "clip_range": p.clip_range,
+        "ent_coef": p.ent_coef,
+        "vf_coef": p.vf_coef,
+        "max_grad_norm": p.max_grad_norm,
+        "target_kl": p.target_kl,
+        "policy_kwargs": {
+            "log_std_init": experiment.controller.initial_log_std,
+            "net_arch": list(p.net_arch),
+            "activation_fn": getattr(torch.nn, p.activation),
+        },
+    }
 
 
 def train(
@@ -269,6 +282,26 @@ def _save(model: Any, path: Path, meta: dict[str, Any], **extra: Any) -> Path:
 
     info = {k: v for k, v in meta.items() if k != "env_config"}
     return save_policy(model, path, env_config=meta["env_config"], extra={**info, **extra})
+
+
+class ThreadedPPO(PPO):
+    """stable-baselines3's PPO whose update (``train()``) runs on `update_threads` torch
+    threads (None: torch's setting), and everything else on torch's setting: during an update
+    the engine is idle, so its core is free for torch."""
+
+    def __init__(self, *args: Any, update_threads: int | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.update_threads = update_threads
+
+    def train(self) -> None:
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(self.update_threads or threads)
+        try:
+            super().train()
+        finally:
+            torch.set_num_threads(threads)
 
 
 class ResidualRamp(VecEnvWrapper):
