@@ -20,6 +20,8 @@ EXTRA_OF = {
     "rich": "train",
     "ray": "sweep",
     "rliable": "sweep",
+    "mpe2": "bench",
+    "supersuit": "bench",
 }
 
 
