@@ -105,15 +105,26 @@ class Policy:
             obs = np.clip(
                 (obs - mean) / np.sqrt(var + norm["epsilon"]), -norm["clip"], norm["clip"]
             )
+        import torch
+
         obs = obs.astype(np.float32)
         out = np.empty((len(obs), self.action_dim), dtype=np.float32)
         chunk = np.zeros((CHUNK_ROWS, self.obs_dim), dtype=np.float32)
-        for start in range(0, len(obs), CHUNK_ROWS):
-            rows = obs[start : start + CHUNK_ROWS]
-            chunk[: len(rows)] = rows
-            chunk[len(rows) :] = 0.0
-            actions, _ = self.network.predict(chunk, deterministic=True)
-            out[start : start + len(rows)] = actions[: len(rows)]
+        net = self.network
+        space = net.action_space
+        # SB3's predict(deterministic=True) for this Gaussian policy without its per-call
+        # set-up (a third of the cost of an evaluation step): the mean action of the actor,
+        # clipped to the action space; the same operations, so the same bits.
+        with torch.inference_mode():
+            for start in range(0, len(obs), CHUNK_ROWS):
+                rows = obs[start : start + CHUNK_ROWS]
+                chunk[: len(rows)] = rows
+                chunk[len(rows) :] = 0.0
+                features = net.pi_features_extractor(torch.from_numpy(chunk))
+                mean = net.action_net(net.mlp_extractor.forward_actor(features))
+                out[start : start + len(rows)] = np.clip(
+                    mean.numpy()[: len(rows)], space.low, space.high
+                )
         return out
 
     def save(self, path: str | Path) -> Path:
