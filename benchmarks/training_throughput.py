@@ -38,6 +38,7 @@ import argparse
 import contextlib
 import json
 import os
+import re
 import sys
 import tempfile
 import time
@@ -211,7 +212,7 @@ def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
     if not sep or not name or not items:
         raise SystemExit(f"--variant {text!r} must be NAME:KEY=VALUE[,KEY=VALUE...]")
     changes = {}
-    for item in items.split(","):
+    for item in re.split(r",(?![^\[{]*[\]}])", items):  # not the commas of a list or table
         key, sep, value = item.partition("=")
         if not sep:
             raise SystemExit(f"--variant {text!r}: {item!r} must be KEY=VALUE")
