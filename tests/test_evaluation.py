@@ -28,6 +28,22 @@ def test_same_seeds_same_episodes_whatever_the_batch():
     assert [r.seed for r in a] == [3, 4, 5, 6]
 
 
+def test_threads_reach_the_engine_and_change_no_record(monkeypatch):
+    made = []
+    engine = evaluation._native.EnvBatch
+
+    def recording(*args, **kwargs):
+        env = engine(*args, **kwargs)
+        made.append(env.threads)
+        return env
+
+    monkeypatch.setattr(evaluation._native, "EnvBatch", recording)
+    law = evaluation.Controller("sliding-mode")
+    one = evaluation.run_episodes(law, [3, 4], max_time=20.0, threads=1)
+    two = evaluation.run_episodes(law, [3, 4], max_time=20.0, threads=2)
+    assert made == [1, 2] and one == two
+
+
 def test_report_fields():
     records = evaluation.run_episodes(
         evaluation.Controller("no-avoidance"), range(4), max_time=30.0

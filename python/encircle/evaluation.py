@@ -119,6 +119,7 @@ def run_episodes(
     config: EnvConfig | None = None,
     batch: int = 64,
     progress: Any = None,
+    threads: int | None = None,
     **changes: Any,
 ) -> list[EpisodeRecord]:
     """Runs one episode per seed and returns their records, in seed order.
@@ -130,13 +131,14 @@ def run_episodes(
     controller, the law or a policy. A learned controller keeps
     the rest of the configuration it was trained with (control mode, decision interval,
     residual scale, observation). ``progress`` is an optional callable taking the number of
-    episodes just finished.
+    episodes just finished. ``threads`` are the engine's worker threads, as for
+    :class:`encircle.BatchEnv` (a training run passes its ``env_threads``).
     """
     episodes = env_config("run_episodes", config, changes)
     records: list[EpisodeRecord] = []
     for start in range(0, len(seeds), batch):
         chunk = list(seeds[start : start + batch])
-        records += _run_batch(controller, chunk, episodes)
+        records += _run_batch(controller, chunk, episodes, threads)
         if progress is not None:
             progress(len(chunk))
     return records
@@ -174,10 +176,13 @@ def controller_config(controller: Controller, episodes: EnvConfig) -> EnvConfig:
 
 
 def _run_batch(
-    controller: Controller, seeds: list[int], episodes: EnvConfig
+    controller: Controller, seeds: list[int], episodes: EnvConfig, threads: int | None
 ) -> list[EpisodeRecord]:
     env = _native.EnvBatch(
-        len(seeds), controller_config(controller, episodes), autoreset_mode="disabled"
+        len(seeds),
+        controller_config(controller, episodes),
+        threads=threads,
+        autoreset_mode="disabled",
     )
     env.reset(seed=list(seeds))
     n, d = env.n_pursuers, env.obs_dim

@@ -491,6 +491,7 @@ class PeriodicEvaluation(BaseCallback):
             self.exp.evaluation.seeds,
             config=self.exp.env,
             batch=self.exp.evaluation.batch,
+            threads=self.exp.env_threads,
         )
         report = evaluation.report(records)
         scalars = eval_scalars(report)
