@@ -1,7 +1,7 @@
 """Training throughput: pursuer-decisions/s of ``encircle train`` against the pipeline a user
 would otherwise build, MPE2 ``simple_spread_v3`` -> SuperSuit -> stable-baselines3 PPO.
 
-    python benchmarks/training_throughput.py            # the BENCHMARKS.md run, about 4 minutes
+    python benchmarks/training_throughput.py            # the BENCHMARKS.md run, about 2.5 minutes
     python benchmarks/training_throughput.py --quick    # smoke run, about 20 s
     python benchmarks/training_throughput.py --variant epochs3:ppo.n_epochs=3 \\
         --variant big-batch:ppo.batch_size=24576        # shipped defaults against changes
