@@ -193,7 +193,8 @@ class Experiment:
     #: torch's intra-op threads (1: on a small machine torch and the engine do not compete).
     torch_threads: int = 1
     #: torch's intra-op threads during each PPO update, when the engine is idle; absent:
-    #: torch_threads.
+    #: torch_threads. More than one pays only on an otherwise idle machine: with another
+    #: process on a core the update runs several times slower (BENCHMARKS.md).
     update_threads: int | None = None
     #: The engine's worker threads (0: all cores).
     env_threads: int = 1
