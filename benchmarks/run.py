@@ -637,7 +637,8 @@ def run_sb3(args: argparse.Namespace) -> dict[str, Any]:
     print(
         f"EncircleVecEnv({num_envs}, n_pursuers=6, control='residual', decision_dt=0.25): "
         f"{num_envs * 6} slots; PPO n_steps={n_steps}, batch {batch_size}, 5 epochs, 64x64 MLP\n"
-        f"(the settings of encircle.training), {rollouts} rollouts\n"
+        f"{rollouts} rollouts (a small fixed setting; benchmarks/training_throughput.py times\n"
+        "encircle train at its shipped defaults, split into env, inference and update)\n"
     )
     out: dict[str, Any] = {}
     rows = []
