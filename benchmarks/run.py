@@ -765,22 +765,16 @@ def print_targets(res: dict[str, Any]) -> None:
         return a / b if a and b else None
 
     # The performance issue's table first, then the earlier targets that still stand.
-    for e in (1, 1024):
-        v = grid.get((e, 6), {}).get("025_1")
-        add(
-            f"BatchEnv 1 thread, {e} x 6, 25 physics steps per call >= 15M agent-steps/s",
-            v and v / 1e6,
-            15,
-            "M agent-steps/s",
-        )
-    for e in (1, 1024):
-        v = grid.get((e, 6), {}).get("025_1_light")
-        add(
-            f'the same, {e} x 6, metrics="light" >= 25M agent-steps/s',
-            v and v / 1e6,
-            25,
-            "M agent-steps/s",
-        )
+    for key, label, goal in (("025_1", "", 15), ("025_1_light", ', metrics="light"', 25)):
+        for e in (1, 1024):
+            v = grid.get((e, 6), {}).get(key)
+            add(
+                f"BatchEnv 1 thread, {e} x 6, 25 physics steps per call{label} >= {goal}M "
+                "agent-steps/s",
+                v and v / 1e6,
+                goal,
+                "M agent-steps/s",
+            )
     g = grid.get((1024, 6), {})
     add(
         "BatchEnv 1024 x 6, one step per call: all threads / one thread >= 2",
