@@ -98,6 +98,29 @@ def test_actions_do_not_depend_on_the_rows_around_them(saved: Path) -> None:
     assert np.array_equal(together, alone) and np.array_equal(together, in_sevens)
 
 
+def test_act_runs_torch_on_one_thread_and_restores_the_count(saved: Path) -> None:
+    """Policy.act sets torch to one thread for its chunks (a pool of spinning threads beside
+    the engine's stalled evaluation 40x on a busy host) and gives the caller's count back; the
+    actions do not depend on the caller's count."""
+    loaded = policy.load_policy(saved)
+    obs = observations(600)
+    before = torch.get_num_threads()
+    seen = []
+    forward = loaded.network.action_net.forward
+    try:
+        loaded.network.action_net.forward = lambda x: (
+            seen.append(torch.get_num_threads()),
+            forward(x),
+        )[1]
+        with policy.torch_threads(2):
+            two = loaded.act(obs)
+            assert torch.get_num_threads() == 2
+    finally:
+        loaded.network.action_net.forward = forward
+    assert seen == [1, 1, 1] and torch.get_num_threads() == before
+    assert np.array_equal(two, loaded.act(obs))
+
+
 def test_sb3_zip_is_read_without_unpickling(model, saved: Path) -> None:
     zipped = saved.with_suffix(".zip")
     model.save(zipped)

@@ -33,6 +33,8 @@ import io
 import json
 import math
 import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -50,6 +52,7 @@ __all__ = [
     "load_policy",
     "policy_of",
     "save_policy",
+    "torch_threads",
 ]
 
 FORMAT = "encircle-policy"
@@ -114,8 +117,10 @@ class Policy:
         space = net.action_space
         # SB3's predict(deterministic=True) for this Gaussian policy without its per-call
         # set-up (a third of the cost of an evaluation step): the mean action of the actor,
-        # clipped to the action space; the same operations, so the same bits.
-        with torch.inference_mode():
+        # clipped to the action space; the same operations, so the same bits. One torch
+        # thread: chunks this small cost more to share out than to compute, and a pool of
+        # spinning threads beside the engine's own stalls both (measured 40x on a busy host).
+        with torch_threads(1), torch.inference_mode():
             for start in range(0, len(obs), CHUNK_ROWS):
                 rows = obs[start : start + CHUNK_ROWS]
                 chunk[: len(rows)] = rows
@@ -146,6 +151,21 @@ class Policy:
         atomic.write_bytes(weights, data)
         atomic.write_text(stem.with_suffix(".json"), json.dumps(meta, indent=2) + "\n")
         return weights
+
+
+@contextmanager
+def torch_threads(threads: int | None) -> Iterator[None]:
+    """Runs the block with torch's intra-op thread count set to `threads` (None: unchanged),
+    and restores it afterwards."""
+    import torch
+
+    before = torch.get_num_threads()
+    if threads:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def save_policy(

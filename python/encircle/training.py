@@ -47,6 +47,7 @@ from encircle import atomic
 from encircle.config import EnvConfig
 from encircle.exceptions import UnknownKeywordError
 from encircle.experiment import ControllerTable, EvaluationTable, Experiment, PPOTable
+from encircle.policy import torch_threads
 
 __all__ = ["ThreadedPPO", "build", "experiment_of", "ppo_arguments", "run_experiment", "train"]
 
@@ -184,15 +185,12 @@ def train(
     The budget is ``timesteps`` pursuer-decisions (SB3 slots: one step of E environments of n
     pursuers is E n timesteps), rounded up to whole rollouts (``Experiment.budget``).
     """
-    import torch
     from stable_baselines3.common.callbacks import CallbackList
 
     exp = experiment_of("training.train", experiment, keywords)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(exp.torch_threads)
-    try:
+    with torch_threads(exp.torch_threads):
         model, meta = build(exp, seed=seed, out=out if tensorboard else None)
         callbacks: list[Any] = [_Timing(), _CriticWarmup(exp.controller.critic_warmup)]
         if exp.checkpoints:
@@ -215,8 +213,6 @@ def train(
             evaluation=evaluator.history[-1] if evaluator else None,
         )
         model.get_env().close()
-    finally:
-        torch.set_num_threads(threads)
     return path
 
 
@@ -294,14 +290,8 @@ class ThreadedPPO(PPO):
         self.update_threads = update_threads
 
     def train(self) -> None:
-        import torch
-
-        threads = torch.get_num_threads()
-        torch.set_num_threads(self.update_threads or threads)
-        try:
+        with torch_threads(self.update_threads):
             super().train()
-        finally:
-            torch.set_num_threads(threads)
 
 
 class ResidualRamp(VecEnvWrapper):
