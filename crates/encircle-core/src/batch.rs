@@ -11,7 +11,8 @@
 //! 3. the guidance law ([`GuidanceLaw::command_in_swarm`]), then the control mode, then the
 //!    safety filter if any ([`crate::safety`], on the neighbours' states at the start of the
 //!    step) give the applied acceleration;
-//! 4. the exact zero-order-hold arc moves every pursuer, the target moves at its velocity;
+//! 4. the exact zero-order-hold arc moves every pursuer, the target moves
+//!    ([`crate::target_motion`]);
 //! 5. the metrics take the step, including the closest approach of every nearby pair.
 
 use rand_chacha::ChaCha8Rng;
@@ -21,12 +22,13 @@ use crate::config::{EnvConfig, MetricsMode};
 use crate::control::{check_actions, ControlMode, Residual};
 use crate::error::{require_len, require_positive, EncircleError, Result};
 use crate::geometry::{closest_approach, distance_squared, Relative};
-use crate::guidance::{GuidanceLaw, GuidanceParams, LawKind};
+use crate::guidance::{Command, GuidanceLaw, GuidanceParams, LawKind};
 use crate::kinematics::{advance, wrap_angle, PursuerState, TargetState};
 use crate::metrics::{summarize, AgentMetrics, AgentStep, EpisodeSummary, FilterStep};
 use crate::neighbours::{NeighbourSearch, Positions, SearchMethod};
 use crate::safety::{filter, SafetyFilter};
 use crate::scenario::{env_rng, Scenario};
+use crate::target_motion::{self, MotionState, Pursuers, TargetMotion};
 
 /// Configuration of a batch. Every field is checked by [`BatchSim::new`].
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +58,13 @@ pub struct BatchConfig {
     pub threads: usize,
     /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
     pub metrics: MetricsMode,
+    /// How the target moves; `None` (the default) at the velocity of the target given at each
+    /// reset. A scenario's own `target_motion` is not read here: [`crate::env::EnvBatch`] and
+    /// [`crate::trajectory::simulate`] pass it in.
+    pub target_motion: Option<TargetMotion>,
+    /// Whether the law knows the target's velocity (the target feed-forward of
+    /// [`crate::guidance`]). Default false: the paper's law.
+    pub target_feedforward: bool,
 }
 
 impl BatchConfig {
@@ -79,6 +88,8 @@ impl BatchConfig {
             search: SearchMethod::Auto,
             threads: 0,
             metrics: d.metrics,
+            target_motion: None,
+            target_feedforward: d.target_feedforward,
         }
     }
 
@@ -109,6 +120,10 @@ impl BatchConfig {
         if let Some(safety) = &self.safety {
             safety.validate()?;
         }
+        if let Some(motion) = &self.target_motion {
+            motion.validate()?;
+        }
+        crate::config::check_feedforward(self.target_feedforward, self.law)?;
         Ok(())
     }
 }
@@ -123,6 +138,7 @@ impl BatchConfig {
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct World {
     target: TargetState,
+    motion: MotionState,
     x: Vec<f64>,
     y: Vec<f64>,
     heading: Vec<f64>,
@@ -168,12 +184,15 @@ pub(crate) struct StepSettings<'a> {
     safety: Option<SafetyFilter>,
     cell: f64,
     metrics: MetricsMode,
+    target_motion: Option<&'a TargetMotion>,
+    target_feedforward: bool,
 }
 
 impl World {
     fn new(n: usize, search: SearchMethod, rng: ChaCha8Rng) -> Self {
         Self {
             target: TargetState::default(),
+            motion: MotionState::default(),
             x: vec![0.0; n],
             y: vec![0.0; n],
             heading: vec![0.0; n],
@@ -227,8 +246,8 @@ impl World {
                 "corrupt: a nearest colliding pursuer {j} of {n} pursuers"
             )));
         }
-        let t = self.target;
-        let finite = [t.x, t.y, t.vx, t.vy]
+        let (t, m) = (self.target, self.motion);
+        let finite = [t.x, t.y, t.vx, t.vy, m.origin_x, m.origin_y, m.heading]
             .iter()
             .chain(&self.x)
             .chain(&self.y)
@@ -259,16 +278,21 @@ impl World {
     pub(crate) fn restart(&mut self, scenario: &Scenario, stepper: &Stepper<'_>) {
         let mut drawn = std::mem::take(&mut self.scratch);
         scenario.fill_initial_states(&mut self.rng, &mut drawn);
-        self.reset(&drawn, scenario.target);
+        self.reset(
+            &drawn,
+            scenario.target,
+            stepper.set.target_motion,
+            stepper.law.params(),
+        );
         self.scratch = drawn;
-        self.evaluate(stepper.law, stepper.set.cell);
+        self.evaluate(stepper.law, stepper.set);
     }
 
     /// One decision: `substeps` physics steps holding `actions`, then the law evaluated at the
     /// new state (so the observation and the next step share the sensing).
     pub(crate) fn decide(&mut self, stepper: &Stepper<'_>, actions: &[f64], substeps: usize) {
         self.advance(stepper.law, stepper.set, actions, substeps);
-        self.evaluate(stepper.law, stepper.set.cell);
+        self.evaluate(stepper.law, stepper.set);
     }
 
     /// Marks pursuer `i` as out of the simulation (it stops moving and is nobody's neighbour).
@@ -277,13 +301,26 @@ impl World {
         self.sensed = false;
     }
 
-    /// Starts a new episode from `states` and `target`; all pursuers active, metrics cleared.
-    fn reset(&mut self, states: &[PursuerState], target: TargetState) {
+    /// Starts a new episode from `states` and `target`, the target moving by `motion`; all
+    /// pursuers active, metrics cleared.
+    fn reset(
+        &mut self,
+        states: &[PursuerState],
+        target: TargetState,
+        motion: Option<&TargetMotion>,
+        p: &GuidanceParams,
+    ) {
         self.target = target;
         for (i, s) in states.iter().enumerate() {
             (self.x[i], self.y[i], self.heading[i]) = (s.x, s.y, wrap_angle(s.heading));
         }
         self.active.fill(true);
+        let pursuers = Pursuers {
+            x: &self.x,
+            y: &self.y,
+            active: &self.active,
+        };
+        self.motion = target_motion::start(motion, &mut self.target, p.speed, pursuers);
         self.accel.fill(0.0);
         self.saturated.fill(false);
         self.law_accel.fill(0.0);
@@ -337,14 +374,25 @@ impl World {
             .nearest_colliding(pos, &self.rel, p.sensing_range, &mut self.nearest);
     }
 
+    /// The law's command for active pursuer `i` at the last sensing, with the target
+    /// feed-forward when `feedforward`.
+    fn command(&self, law: &dyn GuidanceLaw, feedforward: bool, i: usize) -> Command {
+        let nearest_rel = self.nearest[i].map(|j| self.rel[j as usize]);
+        if feedforward {
+            let velocity = (self.target.vx, self.target.vy);
+            law.command_feedforward(i, &self.rel, &self.active, nearest_rel.as_ref(), velocity)
+        } else {
+            law.command_in_swarm(i, &self.rel, &self.active, nearest_rel.as_ref())
+        }
+    }
+
     /// The law at the current state, without moving: fills `law_accel`, `sliding`, `nearest`.
-    fn evaluate(&mut self, law: &dyn GuidanceLaw, cell: f64) {
-        self.sense(law.params(), cell);
+    fn evaluate(&mut self, law: &dyn GuidanceLaw, set: StepSettings<'_>) {
+        self.sense(law.params(), set.cell);
         self.sensed = true;
         for i in 0..self.x.len() {
             let cmd = if self.active[i] {
-                let nearest_rel = self.nearest[i].map(|j| self.rel[j as usize]);
-                law.command_in_swarm(i, &self.rel, &self.active, nearest_rel.as_ref())
+                self.command(law, set.target_feedforward, i)
             } else {
                 Default::default()
             };
@@ -378,8 +426,7 @@ impl World {
                 continue;
             }
             let own = self.rel[i];
-            let nearest_rel = self.nearest[i].map(|j| self.rel[j as usize]);
-            let cmd = law.command_in_swarm(i, &self.rel, &self.active, nearest_rel.as_ref());
+            let cmd = self.command(law, set.target_feedforward, i);
             let applied = set.control[i].apply(&cmd, actions[i], &set.residual, p.accel_max);
             let (mut accel, saturated) = (applied.accel, applied.saturated);
             let mut filtered = None;
@@ -450,10 +497,29 @@ impl World {
                 self.metrics[i].record_effort(accel, set.dt);
             }
         }
-        self.target.advance(set.dt);
         self.steps += 1;
         // A product, not a running sum: the clock must not drift over long episodes.
         self.time = self.steps as f64 * set.dt;
+        // The target reacts to the pursuers where they were at the start of the step, as
+        // they sensed it.
+        let start = Positions {
+            x: &self.prev_x,
+            y: &self.prev_y,
+            active: &self.active,
+        };
+        target_motion::step(
+            set.target_motion,
+            &mut self.motion,
+            &mut self.target,
+            p.speed,
+            set.dt,
+            self.time,
+            Pursuers {
+                x: start.x,
+                y: start.y,
+                active: start.active,
+            },
+        );
 
         // Pairs found from the start-of-step grid: a pair that comes within the collision
         // radius during the step started within collision_radius + 2 v dt, which a cell
@@ -738,7 +804,8 @@ impl BatchSim {
             crate::error::require_finite(&format!("states[{k}]"), &[s.x, s.y, s.heading])?;
         }
         crate::error::require_finite("target", &[target.x, target.y, target.vx, target.vy])?;
-        self.worlds[e].reset(states, target);
+        let (motion, p) = (self.config.target_motion.as_ref(), &self.config.params);
+        self.worlds[e].reset(states, target, motion, p);
         Ok(())
     }
 
@@ -836,6 +903,8 @@ impl BatchSim {
                 safety: self.config.safety,
                 cell: self.cell,
                 metrics: self.config.metrics,
+                target_motion: self.config.target_motion.as_ref(),
+                target_feedforward: self.config.target_feedforward,
             },
             zeros: &self.zeros,
         };
@@ -859,7 +928,7 @@ impl BatchSim {
         let parallel = self.parallel(1);
         let (worlds, stepper, pool) = self.split_mut();
         for_each_world(worlds, pool.filter(|_| parallel), |(_, world)| {
-            world.evaluate(stepper.law, stepper.set.cell)
+            world.evaluate(stepper.law, stepper.set)
         });
     }
 

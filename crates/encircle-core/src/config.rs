@@ -19,6 +19,7 @@ use crate::guidance::{GuidanceParams, LawKind};
 use crate::reward::RewardWeights;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
+use crate::target_motion::TargetMotion;
 
 /// Most neighbours an observation can list.
 pub const MAX_NEIGHBOURS: usize = 16;
@@ -223,11 +224,21 @@ pub struct EnvConfig {
     pub filter_gain: f64,
     /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
     pub metrics: MetricsMode,
+    /// How the target moves ([`crate::target_motion`]; speeds in units of the pursuers' v).
+    /// Default `None`: the scenario's (the built-ins' targets are stationary but for
+    /// `moving-target` and `evasive-target`).
+    pub target_motion: Option<TargetMotion>,
+    /// Whether the law knows the target's velocity: the target feed-forward of
+    /// [`crate::guidance`], a documented departure from the paper. Default false.
+    pub target_feedforward: bool,
+    /// Whether each observation ends with the target's velocity in the pursuer's frame,
+    /// divided by v (2 more entries). Default false.
+    pub observe_target_velocity: bool,
 }
 
 /// Every field of [`EnvConfig`] with its unit and meaning, in declaration order, for
 /// generated documentation. The defaults come from [`EnvConfig::default`].
-pub const FIELDS: [(&str, &str, &str); 24] = [
+pub const FIELDS: [(&str, &str, &str); 27] = [
     (
         "scenario",
         "",
@@ -336,6 +347,21 @@ pub const FIELDS: [(&str, &str, &str); 24] = [
         "",
         "\"full\" (every episode metric) or \"light\" (collisions and separation only; no summary)",
     ),
+    (
+        "target_motion",
+        "",
+        "how the target moves: None = the scenario's, or a table {kind = \"constant-velocity\", speed, heading [rad]} | {kind = \"waypoints\", speed, points [m], cyclic} | {kind = \"evasive\", speed, turn_rate [rad/s]}; speed in units of the pursuers' v",
+    ),
+    (
+        "target_feedforward",
+        "",
+        "the law knows the target's velocity (feed-forward, a departure from the paper; docs/moving-target.md)",
+    ),
+    (
+        "observe_target_velocity",
+        "",
+        "observations end with the target's velocity in the pursuer's frame / v (2 entries)",
+    ),
 ];
 
 impl Default for EnvConfig {
@@ -366,6 +392,9 @@ impl Default for EnvConfig {
             filter_margin: None,
             filter_gain: SafetyFilter::default().gain,
             metrics: MetricsMode::Full,
+            target_motion: None,
+            target_feedforward: false,
+            observe_target_velocity: false,
         }
     }
 }
@@ -414,6 +443,10 @@ impl EnvConfig {
             require_positive("dt", dt)?;
             scenario.dt = dt;
         }
+        if let Some(motion) = &self.target_motion {
+            scenario = scenario.with_target_motion("target_motion", motion.clone())?;
+        }
+        check_feedforward(self.target_feedforward, self.law)?;
         let n = scenario.num_pursuers();
         let control = match &self.control {
             ControlSpec::All(mode) => vec![*mode; n],
@@ -521,6 +554,22 @@ fn whole_steps(name: &str, interval: f64, step_name: &str, step: f64) -> Result<
     Ok(steps as usize)
 }
 
+/// `Ok` unless the target feed-forward is asked of a law that has none (only the sliding-mode
+/// law has one).
+pub fn check_feedforward(feedforward: bool, law: LawKind) -> Result<()> {
+    if feedforward && law != LawKind::SlidingMode {
+        return Err(EncircleError::invalid(
+            "target_feedforward",
+            "true",
+            &format!(
+                "is only defined for law \"sliding-mode\", not \"{}\"",
+                law.name()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Parses the name of a safety filter: `"none"` (off) or a [`FilterKind`] name; the error
 /// lists every allowed name.
 pub fn parse_safety_filter(name: &str) -> Result<Option<FilterKind>> {
@@ -626,6 +675,10 @@ mod tests {
             dt: Some(0.01),
             filter_range: Some(50.0),
             filter_margin: Some(5.0),
+            target_motion: Some(TargetMotion::Evasive {
+                speed: 0.3,
+                turn_rate: 0.5,
+            }),
             ..Default::default()
         }
         .to_toml()

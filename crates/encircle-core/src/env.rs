@@ -11,7 +11,8 @@
 //! binding hands in its numpy arrays, so a step copies nothing. [`OutputBuffers`] owns a set
 //! for Rust callers.
 //!
-//! **Observation** (float32, [`obs_dim`] = 8 + 5 k, relative information only):
+//! **Observation** (float32, [`obs_dim`] = 8 + 5 k, plus 2 with `observe_target_velocity`;
+//! relative information only):
 //!
 //! | index | value | why |
 //! |---|---|---|
@@ -23,6 +24,7 @@
 //! | 6 | r_ij / r_s | its distance (0 when absent) |
 //! | 7 | a_law / a_max | the law's command for the coming step, which a residual corrects |
 //! | 8 + 5m .. | mask, x / r_s, y / r_s, cos dchi, sin dchi | the m-th nearest pursuer within r_s in the pursuer's own frame (x ahead, y to the left), nearest first; zeros and mask 0 beyond the count |
+//! | 8 + 5k, 9 + 5k | u_x / v, u_y / v, each clamped to +-1 | only with `observe_target_velocity`: the target's velocity in the pursuer's own frame (x ahead, y to the left), what a pursuer that knows it senses |
 //!
 //! **Snapshots.** [`EnvBatch::snapshot`] turns the batch mid-episode into versioned bytes and
 //! [`EnvBatch::restore`] puts a batch of the same configuration back into that state, so that
@@ -47,10 +49,13 @@ pub use snapshot::{SnapshotSetup, SNAPSHOT_VERSION};
 /// an observation is always finite in float32.
 pub const OBS_RANGE_LIMIT: f64 = 1e6;
 
-/// Length of one pursuer's observation for `k` neighbours.
+/// Length of one pursuer's observation for `k` neighbours, without the target's velocity.
 pub const fn obs_dim(k: usize) -> usize {
     8 + 5 * k
 }
+
+/// Entries that `observe_target_velocity` appends to an observation.
+pub const TARGET_VELOCITY_ENTRIES: usize = 2;
 
 /// Where a reset or a step writes its results: flat, environment-major slices, overwritten by
 /// every call. Shapes are checked by every call ([`EnvBatch::check_outputs`]).
@@ -304,7 +309,7 @@ struct Pass<'a> {
     weights: RewardWeights,
     collision_radius: f64,
     on_collision: CollisionPolicy,
-    neighbours: usize,
+    observation: Observation,
     substeps: usize,
     max_steps: u32,
     /// Length of a decision [s].
@@ -327,7 +332,10 @@ impl<'a> Pass<'a> {
             weights: resolved.reward,
             collision_radius: config.collision_radius,
             on_collision: config.on_collision,
-            neighbours: config.neighbours,
+            observation: Observation {
+                neighbours: config.neighbours,
+                target_velocity: config.observe_target_velocity,
+            },
             substeps: resolved.substeps,
             max_steps: resolved.max_steps,
             decision_time: resolved.substeps as f64 * resolved.scenario.dt,
@@ -343,7 +351,7 @@ impl Slot<'_> {
         self.out_alive.fill(true);
         *self.elapsed = 0;
         *self.reset_done = true;
-        write_observations(self.world, &pass.params, pass.neighbours, self.obs);
+        write_observations(self.world, &pass.params, pass.observation, self.obs);
         self.law_accel.copy_from_slice(self.world.law_accel());
     }
 
@@ -362,7 +370,7 @@ impl Slot<'_> {
         self.accel.copy_from_slice(self.world.accel());
         self.saturated.copy_from_slice(self.world.saturated());
         self.law_accel.copy_from_slice(self.world.law_accel());
-        write_observations(self.world, &pass.params, pass.neighbours, self.obs);
+        write_observations(self.world, &pass.params, pass.observation, self.obs);
         for (i, &terminated) in self.terminated.iter().enumerate() {
             if terminated {
                 self.world.deactivate(i);
@@ -451,6 +459,8 @@ impl EnvBatch {
             search: SearchMethod::Auto,
             threads: options.threads,
             metrics: config.metrics,
+            target_motion: resolved.scenario.target_motion.clone(),
+            target_feedforward: config.target_feedforward,
         })?;
         let cells = num_envs * resolved.num_pursuers();
         Ok(Self {
@@ -492,6 +502,11 @@ impl EnvBatch {
     /// Observation length per pursuer.
     pub fn obs_dim(&self) -> usize {
         obs_dim(self.config.neighbours)
+            + if self.config.observe_target_velocity {
+                TARGET_VELOCITY_ENTRIES
+            } else {
+                0
+            }
     }
     /// (E, n) whether each pursuer is in its current episode.
     pub fn alive(&self) -> &[bool] {
@@ -668,11 +683,27 @@ impl EnvBatch {
     }
 }
 
+/// What an observation holds besides its fixed head.
+#[derive(Debug, Clone, Copy)]
+struct Observation {
+    /// Nearest pursuers listed, k.
+    neighbours: usize,
+    /// Whether the target's velocity ends the observation.
+    target_velocity: bool,
+}
+
 /// Writes every pursuer's observation (zeros for inactive ones) from the world's state at its
 /// last evaluation.
-fn write_observations(world: &World, p: &GuidanceParams, k: usize, out: &mut [f32]) {
-    let d = obs_dim(k);
+fn write_observations(world: &World, p: &GuidanceParams, what: Observation, out: &mut [f32]) {
+    let k = what.neighbours;
+    let extra = if what.target_velocity {
+        TARGET_VELOCITY_ENTRIES
+    } else {
+        0
+    };
+    let d = obs_dim(k) + extra;
     let n = world.x().len();
+    let target = world.target();
     let rel = world.relative();
     let (x, y, heading) = (world.x(), world.y(), world.heading());
     for (i, o) in out.chunks_exact_mut(d).enumerate().take(n) {
@@ -694,6 +725,12 @@ fn write_observations(world: &World, p: &GuidanceParams, k: usize, out: &mut [f3
             o[6] = (distance_squared(x[i], y[i], x[j], y[j]).sqrt() / p.sensing_range) as f32;
         }
         o[7] = (world.law_accel()[i] / p.accel_max) as f32;
+        let (sin_h, cos_h) = heading[i].sin_cos();
+        if what.target_velocity {
+            let (ux, uy) = (target.vx / p.speed, target.vy / p.speed);
+            o[d - 2] = (ux * cos_h + uy * sin_h).clamp(-1.0, 1.0) as f32;
+            o[d - 1] = (-ux * sin_h + uy * cos_h).clamp(-1.0, 1.0) as f32;
+        }
         if k == 0 {
             continue;
         }
@@ -712,7 +749,6 @@ fn write_observations(world: &World, p: &GuidanceParams, k: usize, out: &mut [f3
                 best[slot] = (dist_sq, j);
             }
         });
-        let (sin_h, cos_h) = heading[i].sin_cos();
         for (m, &(_, j)) in best[..kk]
             .iter()
             .enumerate()

@@ -59,6 +59,27 @@
 //!   paper's.
 //!
 //! [`GuidanceParams::remedied`] is the combination measured best in `docs/safety.md`.
+//!
+//! # Target feed-forward (a departure from the paper, off by default)
+//!
+//! The paper's target is stationary, so its law models e_i' = -v cos(sigma_i). For a target
+//! moving at constant velocity u, with u_r and u_theta its components along and across the
+//! pursuer's line of sight ([`TargetRate`]), the range dynamics are
+//!
+//! ```text
+//! e_i'  = -v cos(sigma_i) + u_r
+//! e_i'' = a_i sin(sigma_i) + (v sin(sigma_i) - u_theta)^2 / r_iT
+//! ```
+//!
+//! (derived in `docs/moving-target.md`). The feed-forward variant
+//! ([`GuidanceLaw::command_feedforward`], the `target_feedforward` keyword of
+//! [`crate::config::EnvConfig`]) puts these in place of the stationary ones: S_i uses the true
+//! e_i', the bracket's centripetal term becomes `-(v sin(sigma_i) - u_theta)^2 / r_iT`, its
+//! `lambda v cos(sigma_i)` becomes `-lambda e_i'`, and the repulsive term's rate uses the true
+//! e_i' as well, so that away from saturation S_i' = -K sign(S_i) holds for a constant-velocity
+//! target as it does for a stationary one in the paper. With u = 0 it is the paper's law;
+//! without the option the paper's law runs, bit for bit. The rotation guard keeps its
+//! stationary-target bound.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -250,6 +271,29 @@ impl Command {
     }
 }
 
+/// The target's velocity resolved on a pursuer's line of sight [m/s]: what the feed-forward
+/// variant of the law adds to the paper's range dynamics (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TargetRate {
+    /// u_r, the target's velocity along the line of sight from the pursuer to the target
+    /// (positive: moving away from the pursuer) [m/s].
+    pub radial: f64,
+    /// u_theta, its component across the line of sight, counter-clockwise positive [m/s].
+    pub cross: f64,
+}
+
+impl TargetRate {
+    /// The target velocity (`vx`, `vy`) [m/s] seen along the line of sight of `own`.
+    #[inline]
+    pub fn new(own: &Relative, vx: f64, vy: f64) -> Self {
+        let (sin, cos) = own.los.sin_cos();
+        Self {
+            radial: vx * cos + vy * sin,
+            cross: -vx * sin + vy * cos,
+        }
+    }
+}
+
 /// A guidance law: the lateral acceleration of one pursuer from its own geometry and that of
 /// its nearest colliding pursuer, if any. Laws are stateless, so one instance serves every
 /// pursuer of every environment, from any thread.
@@ -271,6 +315,20 @@ pub trait GuidanceLaw: Send + Sync + std::fmt::Debug {
         nearest: Option<&Relative>,
     ) -> Command {
         self.command(&swarm[i], nearest)
+    }
+    /// [`GuidanceLaw::command_in_swarm`] for a target moving at (`vx`, `vy`) [m/s] that the
+    /// law knows: the target feed-forward (see the module docs). Only the sliding-mode laws
+    /// have a feed-forward variant; [`crate::config::EnvConfig::resolve`] refuses the option
+    /// for the others, whose default here is their ordinary command.
+    fn command_feedforward(
+        &self,
+        i: usize,
+        swarm: &[Relative],
+        active: &[bool],
+        nearest: Option<&Relative>,
+        _velocity: (f64, f64),
+    ) -> Command {
+        self.command_in_swarm(i, swarm, active, nearest)
     }
 }
 
@@ -310,7 +368,25 @@ impl GuidanceLaw for SlidingModeLaw {
 
     #[inline]
     fn command(&self, own: &Relative, nearest: Option<&Relative>) -> Command {
-        sliding_mode(&self.params, own, nearest)
+        sliding_mode(&self.params, own, nearest, None)
+    }
+
+    #[inline]
+    fn command_feedforward(
+        &self,
+        i: usize,
+        swarm: &[Relative],
+        _active: &[bool],
+        nearest: Option<&Relative>,
+        (vx, vy): (f64, f64),
+    ) -> Command {
+        let own = &swarm[i];
+        sliding_mode(
+            &self.params,
+            own,
+            nearest,
+            Some(TargetRate::new(own, vx, vy)),
+        )
     }
 }
 
@@ -321,7 +397,20 @@ impl GuidanceLaw for NoAvoidanceLaw {
 
     #[inline]
     fn command(&self, own: &Relative, _nearest: Option<&Relative>) -> Command {
-        sliding_mode(&self.params, own, None)
+        sliding_mode(&self.params, own, None, None)
+    }
+
+    #[inline]
+    fn command_feedforward(
+        &self,
+        i: usize,
+        swarm: &[Relative],
+        _active: &[bool],
+        _nearest: Option<&Relative>,
+        (vx, vy): (f64, f64),
+    ) -> Command {
+        let own = &swarm[i];
+        sliding_mode(&self.params, own, None, Some(TargetRate::new(own, vx, vy)))
     }
 }
 
@@ -443,15 +532,33 @@ fn rotation_guard_interval(p: &GuidanceParams, own: &Relative, sin_s: f64) -> (f
 }
 
 /// `eqn:slid_final` and `eqn:ctrl` for one pursuer; `nearest` is C_i (None: delta_i = 0), with
-/// the remedies of [`GuidanceParams`] where they are switched on.
+/// the remedies of [`GuidanceParams`] where they are switched on, and with the target
+/// feed-forward when `target` is given (None: the paper's stationary target).
 #[inline]
-fn sliding_mode(p: &GuidanceParams, own: &Relative, nearest: Option<&Relative>) -> Command {
+fn sliding_mode(
+    p: &GuidanceParams,
+    own: &Relative,
+    nearest: Option<&Relative>,
+    target: Option<TargetRate>,
+) -> Command {
     let v = p.speed;
     let (sin_s, cos_s) = own.bearing.sin_cos();
     let e = own.range - p.radius;
-    let e_rate = -v * cos_s;
+    let range = own.range.max(RANGE_FLOOR);
+    // Separate expressions, not u = 0 in the moving ones: without the option the arithmetic
+    // is the paper's, bit for bit.
+    let (e_rate, mut bracket) = match target {
+        None => (
+            -v * cos_s,
+            -v * v * sin_s * sin_s / range + p.lam * v * cos_s,
+        ),
+        Some(u) => {
+            let e_rate = -v * cos_s + u.radial;
+            let across = v * sin_s - u.cross;
+            (e_rate, -across * across / range - p.lam * e_rate)
+        }
+    };
     let mut sliding = e_rate + p.lam * e;
-    let mut bracket = -v * v * sin_s * sin_s / own.range.max(RANGE_FLOOR) + p.lam * v * cos_s;
     let mut repulsion = false;
     if let Some(j) = nearest {
         let weight = switch_on_weight(p, own, j);
@@ -462,8 +569,10 @@ fn sliding_mode(p: &GuidanceParams, own: &Relative, nearest: Option<&Relative>) 
             let gauss = (-diff * diff / (2.0 * w2)).exp();
             // The repulsive term R of S and its rate along the pursuer's own motion.
             let mut term = weight * (p.eta / w2 * gauss * diff);
-            let mut term_rate =
-                weight * (p.eta * v / w2 * gauss * (diff * diff / w2 - 1.0) * cos_s);
+            let mut term_rate = match target {
+                None => weight * (p.eta * v / w2 * gauss * (diff * diff / w2 - 1.0) * cos_s),
+                Some(_) => weight * (p.eta / w2 * gauss * (1.0 - diff * diff / w2) * e_rate),
+            };
             if p.repulsion_bound > 0.0 {
                 let t = (term / p.repulsion_bound).tanh();
                 term = p.repulsion_bound * t;
@@ -650,7 +759,7 @@ mod tests {
         extreme.validate().unwrap();
         assert!(extreme.sufficient_gain().is_finite());
         for (range, bearing, other) in [(1e-12, 0.0, 1e12), (1e12, 1e-12, 1e-12)] {
-            let c = sliding_mode(&extreme, &rel(range, bearing), Some(&rel(other, 1.0)));
+            let c = sliding_mode(&extreme, &rel(range, bearing), Some(&rel(other, 1.0)), None);
             assert!(c.accel.is_finite() && c.sliding.is_finite(), "{c:?}");
         }
     }

@@ -43,8 +43,9 @@ pub struct PursuerState {
     pub heading: f64,
 }
 
-/// The target. The paper's target is stationary; the velocity is here so that a moving target
-/// can be added without changing the state layout. The guidance law assumes it is zero.
+/// The target. The paper's target is stationary; [`crate::target_motion`] moves it. The
+/// paper's law assumes it is stationary; its feed-forward variant ([`crate::guidance`]) reads
+/// the velocity.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TargetState {
@@ -52,7 +53,8 @@ pub struct TargetState {
     pub x: f64,
     /// North position [m].
     pub y: f64,
-    /// East velocity [m/s] (default 0).
+    /// East velocity [m/s] (default 0): in a scenario's `[target]` table, a constant velocity
+    /// (see [`crate::target_motion`]); during a run, the target's current velocity.
     #[serde(default)]
     pub vx: f64,
     /// North velocity [m/s] (default 0).
@@ -69,13 +71,6 @@ impl TargetState {
             vx: 0.0,
             vy: 0.0,
         }
-    }
-
-    /// Moves the target at constant velocity for `dt` [s].
-    #[inline]
-    pub fn advance(&mut self, dt: f64) {
-        self.x += self.vx * dt;
-        self.y += self.vy * dt;
     }
 }
 
@@ -171,17 +166,5 @@ mod tests {
         let almost = advance(s0, 40.0, 1e-12, 0.01);
         assert!((straight.x - almost.x).abs() < 1e-12 && (straight.y - almost.y).abs() < 1e-12);
         assert!((straight.x - (1.0 + 0.4 * 0.3f64.cos())).abs() < 1e-15);
-    }
-
-    #[test]
-    fn target_moves_at_constant_velocity() {
-        let mut t = TargetState {
-            x: 1.0,
-            y: 2.0,
-            vx: 3.0,
-            vy: -4.0,
-        };
-        t.advance(0.5);
-        assert_eq!((t.x, t.y), (2.5, 0.0));
     }
 }

@@ -209,7 +209,8 @@ mod tests {
             + 6 * size_of::<u32>();
         // The RL layer and the binding's copy: two observations, reward, four flags, three f64
         // outputs, and the layer's own actions and effort.
-        let d = crate::env::obs_dim(crate::config::MAX_NEIGHBOURS);
+        let d = crate::env::obs_dim(crate::config::MAX_NEIGHBOURS)
+            + crate::env::TARGET_VELOCITY_ENTRIES;
         let outputs = 2 * d * size_of::<f32>() + size_of::<f32>() + 4 + 3 * f64s;
         let rl = outputs + 2 * f64s;
         let binding = outputs + f64s;

@@ -8,7 +8,12 @@
 //! number of sign changes of S_i per second; the **safety filter's intervention rate** is the
 //! fraction of pursuer-steps (each physics step is one decision of the filter) in which it
 //! changed the control mode's acceleration a_nom, and its **mean correction** the mean of
-//! |a - a_nom| over all pursuer-steps, both 0 when the filter is off.
+//! |a - a_nom| over all pursuer-steps, both 0 when the filter is off. The **tracking error**
+//! is the RMS of e_i over time and pursuers, each pursuer counted from its arrival on the
+//! circle (the start of its first step with |e_i| < `enclose_tolerance`) to the end: how
+//! closely the circle is held once reached, the approach left out, so that a law that never
+//! settles within the tolerance (a moving target) still gets a number; `None` when no
+//! pursuer arrived.
 
 use serde::{Deserialize, Serialize};
 
@@ -52,6 +57,12 @@ pub struct AgentMetrics {
     pub filter_correction: f64,
     /// Steps in which no acceleration met every constraint of the safety filter.
     pub filter_infeasible: u64,
+    /// Start of the first step with |e_i| < tolerance [s]: the arrival on the circle.
+    pub arrived_at: Option<f64>,
+    /// Integral of e_i^2 since the arrival [m^2 s].
+    pub tracking_sq: f64,
+    /// Time since the arrival in which the pursuer was active [s].
+    pub tracking_time: f64,
     #[serde(skip)]
     last_nearest: Option<u32>,
     #[serde(skip)]
@@ -79,6 +90,9 @@ impl Default for AgentMetrics {
             filter_interventions: 0,
             filter_correction: 0.0,
             filter_infeasible: 0,
+            arrived_at: None,
+            tracking_sq: 0.0,
+            tracking_time: 0.0,
             last_nearest: None,
             last_rotation: 0.0,
             last_sliding_sign: 0.0,
@@ -195,8 +209,13 @@ impl AgentMetrics {
             u64::from(sign_change(&mut self.last_sliding_sign, step.sliding));
         if step.abs_range_error < tolerance {
             self.enclosed_since.get_or_insert(t_start);
+            self.arrived_at.get_or_insert(t_start);
         } else {
             self.enclosed_since = None;
+        }
+        if self.arrived_at.is_some() {
+            self.tracking_sq += step.abs_range_error * step.abs_range_error * dt;
+            self.tracking_time += dt;
         }
         if let Some(f) = step.filter {
             self.filter_interventions += u64::from(f.intervened);
@@ -271,13 +290,16 @@ pub struct EpisodeSummary {
     /// Pursuer-steps in which the safety filter found no acceleration meeting every
     /// constraint and took the least violation (0 when it is off).
     pub filter_infeasible_steps: u64,
+    /// RMS of e_i over time and pursuers from each pursuer's arrival on the circle (see the
+    /// module docs) [m]; None if no pursuer arrived.
+    pub tracking_error: Option<f64>,
 }
 
 impl EpisodeSummary {
     /// The unit of each field, under its serialised name, in field order: SI, as the field
     /// docs state them; "" for counts, flags and fractions. Displays of the metrics take their
     /// units from here.
-    pub const UNITS: [(&'static str, &'static str); 21] = [
+    pub const UNITS: [(&'static str, &'static str); 22] = [
         ("duration", "s"),
         ("pursuers", ""),
         ("collision_radius", "m"),
@@ -299,6 +321,7 @@ impl EpisodeSummary {
         ("filter_intervention_rate", ""),
         ("filter_mean_correction", "m/s^2"),
         ("filter_infeasible_steps", ""),
+        ("tracking_error", "m"),
     ];
 }
 
@@ -357,6 +380,10 @@ pub fn summarize(
             agents.iter().map(|a| a.filter_correction).sum::<f64>() / steps as f64
         },
         filter_infeasible_steps: agents.iter().map(|a| a.filter_infeasible).sum(),
+        tracking_error: {
+            let time: f64 = agents.iter().map(|a| a.tracking_time).sum();
+            (time > 0.0).then(|| (agents.iter().map(|a| a.tracking_sq).sum::<f64>() / time).sqrt())
+        },
     }
 }
 
@@ -405,6 +432,11 @@ mod tests {
         // S: + - + 0 - : the zero is skipped, so three changes.
         assert_eq!(m.sliding_sign_changes, 3);
         assert_eq!(m.enclosed_since, Some(1.0));
+        // Arrived at t = 1 with e = 1 for the three last steps of 0.5 s.
+        assert_eq!(
+            (m.arrived_at, m.tracking_sq, m.tracking_time),
+            (Some(1.0), 1.5, 1.5)
+        );
         m.observe_distance(3.0, 2.0, 5.0);
         m.observe_distance(1.0, 2.5, 5.0);
         assert_eq!((m.min_distance, m.collision_time), (1.0, Some(2.0)));
@@ -425,6 +457,17 @@ mod tests {
         assert!(s.collision && s.colliding_pursuers == 1 && s.min_distance == 1.0);
         let s = summarize(&[m, AgentMetrics::default()], 2.5, 5.0, 2.0);
         assert_eq!(s.time_to_enclose, None);
+        // Tracking error: the RMS over the time since each arrival, pursuers pooled.
+        assert_eq!(s.tracking_error, Some(1.0));
+        let other = AgentMetrics {
+            tracking_sq: 16.5,
+            tracking_time: 1.5,
+            ..Default::default()
+        };
+        let pooled = summarize(&[m, other], 2.5, 5.0, 2.0).tracking_error;
+        assert_eq!(pooled, Some(6f64.sqrt()));
+        let none = summarize(&[AgentMetrics::default()], 2.5, 5.0, 2.0);
+        assert_eq!(none.tracking_error, None);
         // Filter off: its metrics are zero.
         assert_eq!(
             (
@@ -468,6 +511,7 @@ mod tests {
         // Absent times are left out when serialised; present ones name their fields.
         s.first_collision_time = Some(0.5);
         s.time_to_enclose = Some(0.5);
+        s.tracking_error = Some(0.5);
         let fields: Vec<String> = toml::Table::try_from(&s).unwrap().keys().cloned().collect();
         let mut named: Vec<String> = EpisodeSummary::UNITS
             .iter()

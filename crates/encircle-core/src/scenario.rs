@@ -11,7 +11,12 @@
 //!
 //! [target]                 # default: stationary at the origin
 //! x = 0.0
-//! y = 0.0
+//! y = 0.0                  # vx, vy [m/s]: a constant velocity (default 0)
+//!
+//! [target_motion]          # or how the target moves, speeds in units of v (see
+//! kind = "evasive"         # `crate::target_motion`); not together with vx, vy
+//! speed = 0.3
+//! turn_rate = 0.5
 //!
 //! [params]                 # guidance parameters; omitted ones keep the paper's values
 //! k = 10.0
@@ -50,6 +55,7 @@ use crate::error::{number, require_finite, require_non_negative, EncircleError, 
 use crate::guidance::GuidanceParams;
 use crate::kinematics::{wrap_angle, PursuerState, TargetState};
 use crate::limits::{self, MAX_SCENARIO_FILE_BYTES};
+use crate::target_motion::TargetMotion;
 
 /// Largest magnitude of a coordinate or range [m]: squares of distances between such points
 /// stay far from overflow and are exact to well below a metre.
@@ -263,6 +269,8 @@ pub struct Scenario {
     pub description: String,
     /// The target.
     pub target: TargetState,
+    /// How the target moves; `None`: at the target's own velocity (stationary by default).
+    pub target_motion: Option<TargetMotion>,
     /// Guidance parameters.
     pub params: GuidanceParams,
     /// Simulated time [s].
@@ -281,6 +289,7 @@ struct ScenarioFile {
     description: String,
     #[serde(default)]
     target: Option<TargetState>,
+    target_motion: Option<TargetMotion>,
     #[serde(default)]
     params: GuidanceParams,
     duration: Option<f64>,
@@ -295,6 +304,8 @@ struct ScenarioOut<'a> {
     name: &'a str,
     description: &'a str,
     target: TargetState,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    target_motion: Option<&'a TargetMotion>,
     params: GuidanceParams,
     duration: f64,
     dt: f64,
@@ -305,12 +316,14 @@ struct ScenarioOut<'a> {
 }
 
 /// Names of the built-in scenarios.
-pub const BUILTIN: [&str; 5] = [
+pub const BUILTIN: [&str; 7] = [
     "paper-six",
     "paper-join",
     "swarm-10",
     "swarm-20",
     "random-annulus",
+    "moving-target",
+    "evasive-target",
 ];
 
 const DEFAULT_DURATION: f64 = 60.0;
@@ -322,6 +335,7 @@ impl Scenario {
             name: name.to_owned(),
             description: description.to_owned(),
             target: TargetState::default(),
+            target_motion: None,
             params: GuidanceParams::default(),
             duration,
             dt: DEFAULT_DT,
@@ -373,6 +387,30 @@ impl Scenario {
                 120.0,
                 Layout::RandomAnnulus(RandomAnnulus::default()),
             ),
+            "moving-target" => Self {
+                target_motion: Some(TargetMotion::ConstantVelocity {
+                    speed: 0.2,
+                    heading: 0.0,
+                }),
+                ..Self::new(
+                    "moving-target",
+                    "The paper-join starts around a target moving east at 0.2 v",
+                    90.0,
+                    polar(&PAPER_JOIN),
+                )
+            },
+            "evasive-target" => Self {
+                target_motion: Some(TargetMotion::Evasive {
+                    speed: 0.3,
+                    turn_rate: 0.5,
+                }),
+                ..Self::new(
+                    "evasive-target",
+                    "The paper-join starts around a target fleeing the nearest pursuer at 0.3 v",
+                    90.0,
+                    polar(&PAPER_JOIN),
+                )
+            },
             _ => {
                 return Err(EncircleError::UnknownOption {
                     what: "scenario".into(),
@@ -430,6 +468,7 @@ impl Scenario {
             name: raw.name.unwrap_or_else(|| default_name(origin)),
             description: raw.description,
             target: raw.target.unwrap_or_default(),
+            target_motion: raw.target_motion,
             params: raw.params,
             duration: raw.duration.unwrap_or(DEFAULT_DURATION),
             dt: raw.dt.unwrap_or(DEFAULT_DT),
@@ -449,6 +488,7 @@ impl Scenario {
             name: &self.name,
             description: &self.description,
             target: self.target,
+            target_motion: self.target_motion.as_ref(),
             params: self.params,
             duration: self.duration,
             dt: self.dt,
@@ -468,6 +508,9 @@ impl Scenario {
         let t = &self.target;
         require_finite("target", &[t.x, t.y, t.vx, t.vy])?;
         require_coordinates("target", &[t.x, t.y])?;
+        if let Some(motion) = &self.target_motion {
+            check_target_motion("target_motion", motion, t)?;
+        }
         match &self.layout {
             Layout::Pursuers(list) => {
                 if list.is_empty() {
@@ -511,6 +554,14 @@ impl Scenario {
             }
         }
         Ok(())
+    }
+
+    /// The scenario with the target moving by `motion` instead of its own; `name` is the
+    /// keyword that asked for it, named in errors.
+    pub fn with_target_motion(mut self, name: &str, motion: TargetMotion) -> Result<Self> {
+        check_target_motion(name, &motion, &self.target)?;
+        self.target_motion = Some(motion);
+        Ok(self)
     }
 
     /// Number of pursuers.
@@ -575,6 +626,25 @@ impl Scenario {
         self.fill_initial_states(&mut env_rng(seed, 0), &mut out);
         out
     }
+}
+
+/// `Ok` if `motion` is valid and `target` has no velocity of its own: a target moves by its
+/// `[target]` vx, vy [m/s] or by a motion, not both.
+fn check_target_motion(name: &str, motion: &TargetMotion, target: &TargetState) -> Result<()> {
+    motion.validate()?;
+    if target.vx != 0.0 || target.vy != 0.0 {
+        return Err(EncircleError::invalid(
+            name,
+            motion.kind(),
+            &format!(
+                "cannot be combined with the target's own velocity vx = {}, vy = {} m/s: give \
+                 either `[target]` vx, vy (a constant velocity in m/s) or a target motion",
+                number(target.vx),
+                number(target.vy)
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// `Ok` if `n` pursuers can be simulated at all: at least one, and within the memory limit.

@@ -15,9 +15,10 @@ use crate::limits;
 use crate::metrics::{AgentMetrics, EpisodeSummary};
 use crate::neighbours::SearchMethod;
 use crate::scenario::{require_coordinates, MAX_COORDINATE};
+use crate::target_motion::TargetMotion;
 
 /// Options of [`simulate`] besides the law's parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SimOptions {
     /// Physics step [s]. Default: that of the built-in scenarios.
     pub dt: f64,
@@ -29,6 +30,10 @@ pub struct SimOptions {
     pub enclose_tolerance: f64,
     /// Neighbour search. Default auto.
     pub search: SearchMethod,
+    /// How the target moves; `None` (the default): at its own velocity.
+    pub target_motion: Option<TargetMotion>,
+    /// The target feed-forward of the law ([`crate::guidance`]). Default: [`EnvConfig`]'s.
+    pub target_feedforward: bool,
 }
 
 impl SimOptions {
@@ -41,6 +46,8 @@ impl SimOptions {
             collision_radius: d.collision_radius,
             enclose_tolerance: d.enclose_tolerance,
             search: SearchMethod::Auto,
+            target_motion: None,
+            target_feedforward: d.target_feedforward,
         }
     }
 }
@@ -58,6 +65,8 @@ pub struct Trajectory {
     pub radius: f64,
     /// The target at the start.
     pub target: TargetState,
+    /// (steps + 1, 2): the target's x [m], y [m] at each sample.
+    pub target_states: Vec<f64>,
     /// (steps + 1, n, 3): x [m], y [m], heading [rad] at each sample.
     pub states: Vec<f64>,
     /// (steps, n): applied lateral acceleration in each step [m/s^2].
@@ -152,7 +161,12 @@ pub fn simulate_with(
     }
     require_coordinates("target", &[target.x, target.y])?;
     // Everything stays finite when nothing can travel further than the coordinates allow.
-    let travel = (params.speed + target.vx.hypot(target.vy)) * options.dt * options.steps as f64;
+    // A target motion is slower than the pursuers (`TargetMotion::validate`).
+    let target_speed = match options.target_motion {
+        Some(_) => params.speed,
+        None => target.vx.hypot(target.vy),
+    };
+    let travel = (params.speed + target_speed) * options.dt * options.steps as f64;
     if travel.is_nan() || travel > MAX_COORDINATE {
         return Err(EncircleError::invalid(
             "dt",
@@ -171,6 +185,8 @@ pub fn simulate_with(
         collision_radius: options.collision_radius,
         enclose_tolerance: options.enclose_tolerance,
         search: options.search,
+        target_motion: options.target_motion,
+        target_feedforward: options.target_feedforward,
         ..BatchConfig::analytic(1, n, params)
     };
     let mut sim = BatchSim::new(config)?;
@@ -181,7 +197,8 @@ pub fn simulate_with(
         steps,
         dt: options.dt,
         radius: params.radius,
-        target,
+        target: sim.world(0).target(),
+        target_states: Vec::with_capacity((steps + 1) * 2),
         states: Vec::with_capacity((steps + 1) * n * 3),
         accel: Vec::with_capacity(steps * n),
         sliding: Vec::with_capacity(steps * n),
@@ -197,6 +214,7 @@ pub fn simulate_with(
     let record_sample = |sim: &mut BatchSim, traj: &mut Trajectory| {
         let world = sim.world(0);
         let t = world.target();
+        traj.target_states.extend_from_slice(&[t.x, t.y]);
         for i in 0..n {
             let s = world.state(i);
             traj.states.extend_from_slice(&[s.x, s.y, s.heading]);
@@ -263,9 +281,9 @@ mod tests {
         let s = Scenario::builtin("paper-six").unwrap();
         let initial = s.initial_states(0);
         let options = SimOptions::steps(30_000);
-        let plain = simulate(&initial, s.target, s.params, options).unwrap();
+        let plain = simulate(&initial, s.target, s.params, options.clone()).unwrap();
         let mut calls = vec![];
-        let chunked = simulate_with(&initial, s.target, s.params, options, |done| {
+        let chunked = simulate_with(&initial, s.target, s.params, options.clone(), |done| {
             calls.push(done);
             Ok(())
         })

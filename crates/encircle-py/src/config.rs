@@ -395,6 +395,24 @@ impl PyEnvConfig {
         self.0.metrics.name()
     }
 
+    /// How the target moves (a dict with its `kind`), or None: the scenario's.
+    #[getter]
+    fn target_motion<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(pythonize(py, &self.0.target_motion)?)
+    }
+
+    /// Whether the law knows the target's velocity (feed-forward).
+    #[getter]
+    fn target_feedforward(&self) -> bool {
+        self.0.target_feedforward
+    }
+
+    /// Whether observations end with the target's velocity.
+    #[getter]
+    fn observe_target_velocity(&self) -> bool {
+        self.0.observe_target_velocity
+    }
+
     fn __reduce__(slf: &Bound<'_, Self>) -> PyResult<(Py<PyAny>, (String,))> {
         let from_toml = slf.get_type().getattr("from_toml")?.unbind();
         Ok((from_toml, (slf.get().to_toml()?,)))

@@ -80,6 +80,12 @@ impl PyScenario {
         )
     }
 
+    /// How the target moves (a dict with its `kind`), or None: at its own velocity.
+    #[getter]
+    fn target_motion<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(pythonize::pythonize(py, &self.0.target_motion)?)
+    }
+
     /// The same scenario with other guidance parameters.
     fn with_params(&self, params: &PyGuidanceParams) -> Self {
         Self(Scenario {
@@ -117,8 +123,10 @@ impl PyScenario {
     /// Runs the scenario under the analytic law for its duration and step, or `duration` [s]
     /// and `dt` [s] when given (`dt <= duration`: at least one step); `collision_radius` [m]
     /// and `enclose_tolerance` [m] set the metrics (None: the defaults of `EnvConfig`). Ctrl-C
-    /// interrupts it.
-    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=None, enclose_tolerance=None))]
+    /// interrupts it. The target moves as the scenario's `target_motion` says;
+    /// `target_feedforward` gives the law its velocity (docs/moving-target.md).
+    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=None, enclose_tolerance=None, target_feedforward=false))]
+    #[allow(clippy::too_many_arguments)]
     fn run(
         &self,
         py: Python<'_>,
@@ -127,6 +135,7 @@ impl PyScenario {
         dt: Option<f64>,
         collision_radius: Option<f64>,
         enclose_tolerance: Option<f64>,
+        target_feedforward: bool,
     ) -> PyResult<PyTrajectory> {
         use encircle_core::trajectory::{simulate_with, steps_for, SimOptions};
         guarded(|| {
@@ -138,6 +147,8 @@ impl PyScenario {
                 dt,
                 collision_radius: collision_radius.unwrap_or(defaults.collision_radius),
                 enclose_tolerance: enclose_tolerance.unwrap_or(defaults.enclose_tolerance),
+                target_motion: s.target_motion.clone(),
+                target_feedforward,
                 ..defaults
             };
             let traj = detached_interruptible(py, move |check| {

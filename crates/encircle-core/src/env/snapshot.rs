@@ -24,7 +24,7 @@ use crate::error::{EncircleError, Result};
 const MAGIC: [u8; 8] = *b"encircle";
 
 /// The format version this build writes and reads.
-pub const SNAPSHOT_VERSION: u32 = 1;
+pub const SNAPSHOT_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -32,7 +32,7 @@ struct Header {
     version: u32,
 }
 
-/// Version 1 of the body.
+/// Version 2 of the body (version 2 added the target's motion state to each world).
 #[derive(Serialize, Deserialize)]
 struct Body {
     /// [`EnvConfig::to_toml`].
@@ -285,8 +285,9 @@ mod tests {
         };
         assert!(message(&mut env, &mut out, b"pickle").contains("not an encircle env snapshot"));
         let mut future = bytes.clone();
-        future[MAGIC.len()] = 2;
-        assert!(message(&mut env, &mut out, &future).contains("format version 2"));
+        future[MAGIC.len()] = SNAPSHOT_VERSION as u8 + 1;
+        let newer = format!("format version {}", SNAPSHOT_VERSION + 1);
+        assert!(message(&mut env, &mut out, &future).contains(&newer));
         // Every truncation and every flipped byte is an error or a valid state, never a panic.
         for cut in 0..bytes.len() {
             assert!(env.restore(&bytes[..cut], &mut out.view()).is_err());
