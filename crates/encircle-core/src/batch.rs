@@ -12,7 +12,8 @@
 //!    safety filter if any ([`crate::safety`], on the neighbours' states at the start of the
 //!    step) give the applied acceleration;
 //! 4. the exact zero-order-hold arc moves every pursuer, the target moves at its velocity;
-//! 5. the metrics take the step, including the closest approach of every nearby pair.
+//! 5. the metrics take the step, including the closest approach of every nearby pair and of
+//!    every pursuer to every obstacle ([`crate::obstacles`]).
 
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -25,6 +26,7 @@ use crate::guidance::{GuidanceLaw, GuidanceParams, LawKind};
 use crate::kinematics::{advance, wrap_angle, PursuerState, TargetState};
 use crate::metrics::{summarize, AgentMetrics, AgentStep, EpisodeSummary, FilterStep};
 use crate::neighbours::{NeighbourSearch, Positions, SearchMethod};
+use crate::obstacles::{DiscState, Obstacle, MAX_OBSTACLES};
 use crate::safety::{filter, SafetyFilter};
 use crate::scenario::{env_rng, Scenario};
 
@@ -152,6 +154,18 @@ pub struct World {
     sensed: bool,
     #[serde(with = "crate::metrics::snapshot_serde")]
     metrics: Vec<AgentMetrics>,
+    /// The episode's obstacles, positions functions of `time` ([`crate::obstacles`]).
+    #[serde(with = "crate::obstacles::snapshot_serde")]
+    obstacles: Vec<Obstacle>,
+    /// The obstacles at the last sensing (the start of a physics step).
+    #[serde(skip)]
+    obstacle_now: Vec<DiscState>,
+    /// The obstacles at the end of the physics step, for the closest-approach pass.
+    #[serde(skip)]
+    obstacle_end: Vec<DiscState>,
+    /// Whether each pursuer came within the collision radius of an obstacle's disc during
+    /// the last [`BatchSim::step`].
+    step_obstacle_hit: Vec<bool>,
     time: f64,
     steps: u64,
     rng: ChaCha8Rng,
@@ -193,6 +207,10 @@ impl World {
             search: NeighbourSearch::new(search, n),
             sensed: false,
             metrics: vec![AgentMetrics::default(); n],
+            obstacles: Vec::new(),
+            obstacle_now: Vec::new(),
+            obstacle_end: Vec::new(),
+            step_obstacle_hit: vec![false; n],
             time: 0.0,
             steps: 0,
             rng,
@@ -216,6 +234,7 @@ impl World {
             ("step_min_distance", self.step_min_distance.len()),
             ("rel", self.rel.len()),
             ("metrics", self.metrics.len()),
+            ("step_obstacle_hit", self.step_obstacle_hit.len()),
         ];
         if let Some((name, len)) = lengths.iter().find(|(_, len)| *len != n) {
             return Err(EncircleError::snapshot(format!(
@@ -239,6 +258,21 @@ impl World {
                 "corrupt: a world's positions or headings are not finite",
             ));
         }
+        if self.obstacles.len() > MAX_OBSTACLES {
+            return Err(EncircleError::snapshot(format!(
+                "corrupt: {} obstacles, at most {MAX_OBSTACLES}",
+                self.obstacles.len()
+            )));
+        }
+        if let Some(k) =
+            (0..self.obstacles.len()).find(|&k| self.obstacles[k].validate("obstacle").is_err())
+        {
+            return Err(EncircleError::snapshot(format!(
+                "corrupt: obstacle {k} is not a valid obstacle"
+            )));
+        }
+        self.obstacle_now = self.obstacles.iter().map(|o| o.at(self.time)).collect();
+        self.obstacle_end = self.obstacle_now.clone();
         self.scratch = vec![PursuerState::default(); n];
         self.prev_x = vec![0.0; n];
         self.prev_y = vec![0.0; n];
@@ -259,6 +293,7 @@ impl World {
     pub(crate) fn restart(&mut self, scenario: &Scenario, stepper: &Stepper<'_>) {
         let mut drawn = std::mem::take(&mut self.scratch);
         scenario.fill_initial_states(&mut self.rng, &mut drawn);
+        scenario.fill_obstacles(&mut self.rng, &mut self.obstacles);
         self.reset(&drawn, scenario.target);
         self.scratch = drawn;
         self.evaluate(stepper.law, stepper.set.cell);
@@ -277,8 +312,10 @@ impl World {
         self.sensed = false;
     }
 
-    /// Starts a new episode from `states` and `target`; all pursuers active, metrics cleared.
+    /// Starts a new episode from `states` and `target`; all pursuers active, metrics cleared,
+    /// the obstacles back at their t = 0 positions.
     fn reset(&mut self, states: &[PursuerState], target: TargetState) {
+        self.step_obstacle_hit.fill(false);
         self.target = target;
         for (i, s) in states.iter().enumerate() {
             (self.x[i], self.y[i], self.heading[i]) = (s.x, s.y, wrap_angle(s.heading));
@@ -313,6 +350,7 @@ impl World {
         substeps: usize,
     ) {
         self.step_min_distance.fill(f64::INFINITY);
+        self.step_obstacle_hit.fill(false);
         for _ in 0..substeps {
             self.physics_step(law, set, actions);
         }
@@ -335,6 +373,10 @@ impl World {
         self.search.rebuild(pos, cell);
         self.search
             .nearest_colliding(pos, &self.rel, p.sensing_range, &mut self.nearest);
+        let t = self.time;
+        self.obstacle_now.clear();
+        self.obstacle_now
+            .extend(self.obstacles.iter().map(|o| o.at(t)));
     }
 
     /// The law at the current state, without moving: fills `law_accel`, `sliding`, `nearest`.
@@ -412,6 +454,7 @@ impl World {
                     p.accel_max,
                     set.dt,
                     sensed,
+                    &self.obstacle_now,
                 );
                 filtered = Some((accel, out));
                 accel = out.accel;
@@ -454,6 +497,7 @@ impl World {
         self.steps += 1;
         // A product, not a running sum: the clock must not drift over long episodes.
         self.time = self.steps as f64 * set.dt;
+        self.obstacle_contacts(t_start, set.collision_radius);
 
         // Pairs found from the start-of-step grid: a pair that comes within the collision
         // radius during the step started within collision_radius + 2 v dt, which a cell
@@ -486,6 +530,29 @@ impl World {
                     step_min[j] = step_min[j].min(d);
                 }
             });
+        }
+    }
+
+    /// The closest-approach pass against the obstacles for the physics step that started at
+    /// `t_start` [s] and ends now: a pursuer whose closest approach to a disc's centre falls
+    /// below `collision_radius` + its radius collides with it (see [`crate::obstacles`]).
+    fn obstacle_contacts(&mut self, t_start: f64, collision_radius: f64) {
+        if self.obstacles.is_empty() {
+            return;
+        }
+        let t = self.time;
+        self.obstacle_end.clear();
+        self.obstacle_end
+            .extend(self.obstacles.iter().map(|o| o.at(t)));
+        for i in (0..self.x.len()).filter(|&i| self.active[i]) {
+            let (start, end) = ((self.prev_x[i], self.prev_y[i]), (self.x[i], self.y[i]));
+            for (a, b) in self.obstacle_now.iter().zip(&self.obstacle_end) {
+                let d = closest_approach(start, end, (a.x, a.y), (b.x, b.y));
+                if d - a.radius < collision_radius {
+                    self.metrics[i].observe_obstacle(t_start);
+                    self.step_obstacle_hit[i] = true;
+                }
+            }
         }
     }
 
@@ -582,6 +649,19 @@ impl World {
     /// Running metrics of each pursuer.
     pub fn metrics(&self) -> &[AgentMetrics] {
         &self.metrics
+    }
+    /// The episode's obstacles.
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+    /// The obstacles at the last [`BatchSim::evaluate`] or step start (what the observations
+    /// and the safety filter sense).
+    pub fn sensed_obstacles(&self) -> &[DiscState] {
+        &self.obstacle_now
+    }
+    /// Whether each pursuer collided with an obstacle during the last [`BatchSim::step`].
+    pub fn step_obstacle_hit(&self) -> &[bool] {
+        &self.step_obstacle_hit
     }
     /// Simulated time since the reset [s].
     pub fn time(&self) -> f64 {
@@ -739,6 +819,28 @@ impl BatchSim {
         }
         crate::error::require_finite("target", &[target.x, target.y, target.vx, target.vy])?;
         self.worlds[e].reset(states, target);
+        Ok(())
+    }
+
+    /// Replaces environment `e`'s obstacles by `obstacles` (each checked, at most
+    /// [`MAX_OBSTACLES`]); they keep moving from their positions at the world's time. A reset
+    /// from explicit states keeps them, a reset from a scenario draws the scenario's.
+    pub fn set_obstacles(&mut self, e: usize, obstacles: &[Obstacle]) -> Result<()> {
+        self.check_env(e)?;
+        if obstacles.len() > MAX_OBSTACLES {
+            return Err(EncircleError::invalid(
+                "obstacles",
+                format!("{} entries", obstacles.len()),
+                &format!("must hold at most {MAX_OBSTACLES} obstacles"),
+            ));
+        }
+        for (k, o) in obstacles.iter().enumerate() {
+            o.validate(&format!("obstacles[{k}]"))?;
+        }
+        let world = &mut self.worlds[e];
+        world.obstacles.clear();
+        world.obstacles.extend_from_slice(obstacles);
+        world.sensed = false;
         Ok(())
     }
 

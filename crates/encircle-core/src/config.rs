@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::{ControlMode, ResidualBase};
 use crate::error::{require_positive, EncircleError, Result};
 use crate::guidance::{GuidanceParams, LawKind};
+use crate::obstacles::ObstacleSpec;
 use crate::reward::RewardWeights;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
@@ -223,11 +224,15 @@ pub struct EnvConfig {
     pub filter_gain: f64,
     /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
     pub metrics: MetricsMode,
+    /// Dynamic obstacles ([`crate::obstacles`]): `{count, radius [m], speed [v], motion}`
+    /// drawn at each reset or `{list = [...]}`. Default `None`: the scenario's (the built-ins
+    /// have none, but `obstacles`).
+    pub obstacles: Option<ObstacleSpec>,
 }
 
 /// Every field of [`EnvConfig`] with its unit and meaning, in declaration order, for
 /// generated documentation. The defaults come from [`EnvConfig::default`].
-pub const FIELDS: [(&str, &str, &str); 24] = [
+pub const FIELDS: [(&str, &str, &str); 25] = [
     (
         "scenario",
         "",
@@ -336,6 +341,11 @@ pub const FIELDS: [(&str, &str, &str); 24] = [
         "",
         "\"full\" (every episode metric) or \"light\" (collisions and separation only; no summary)",
     ),
+    (
+        "obstacles",
+        "",
+        "moving discs: {count, radius [m], speed [v], motion = \"line\" | \"circle\"} drawn at each reset, or {list = [{radius, x, y, vx, vy} | {radius, cx, cy, orbit_radius, angular_speed, phase}]}; None = the scenario's",
+    ),
 ];
 
 impl Default for EnvConfig {
@@ -366,6 +376,7 @@ impl Default for EnvConfig {
             filter_margin: None,
             filter_gain: SafetyFilter::default().gain,
             metrics: MetricsMode::Full,
+            obstacles: None,
         }
     }
 }
@@ -413,6 +424,10 @@ impl EnvConfig {
         if let Some(dt) = self.dt {
             require_positive("dt", dt)?;
             scenario.dt = dt;
+        }
+        if let Some(obstacles) = &self.obstacles {
+            obstacles.validate()?;
+            scenario.obstacles = Some(obstacles.clone());
         }
         let n = scenario.num_pursuers();
         let control = match &self.control {
@@ -626,6 +641,13 @@ mod tests {
             dt: Some(0.01),
             filter_range: Some(50.0),
             filter_margin: Some(5.0),
+            obstacles: Some(ObstacleSpec::List(vec![crate::obstacles::Obstacle::Line {
+                radius: 1.0,
+                x: 0.0,
+                y: 0.0,
+                vx: 1.0,
+                vy: 0.0,
+            }])),
             ..Default::default()
         }
         .to_toml()
@@ -824,6 +846,13 @@ mod tests {
                     ..Default::default()
                 },
                 "n_pursuers",
+            ),
+            (
+                EnvConfig {
+                    obstacles: Some(ObstacleSpec::List(vec![])),
+                    ..Default::default()
+                },
+                "obstacles",
             ),
             (
                 EnvConfig {

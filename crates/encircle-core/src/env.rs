@@ -22,7 +22,14 @@
 //! | 5 | psi_ij / pi | its angular spacing (0 when absent) |
 //! | 6 | r_ij / r_s | its distance (0 when absent) |
 //! | 7 | a_law / a_max | the law's command for the coming step, which a residual corrects |
-//! | 8 + 5m .. | mask, x / r_s, y / r_s, cos dchi, sin dchi | the m-th nearest pursuer within r_s in the pursuer's own frame (x ahead, y to the left), nearest first; zeros and mask 0 beyond the count |
+//! | 8 + 5m .. | mask, x / r_s, y / r_s, cos dchi, sin dchi | the m-th nearest pursuer or obstacle within r_s in the pursuer's own frame (x ahead, y to the left), nearest first; zeros and mask 0 beyond the count |
+//!
+//! An obstacle ([`crate::obstacles`]) fills a neighbour slot like a pursuer: its position is
+//! the nearest point of its disc (the pursuer itself when inside), sensed when that point is
+//! within r_s and ranked by its distance among the pursuers, and dchi is the direction of its
+//! velocity (0, the x axis, for a resting disc) less the pursuer's heading. A pursuer at that
+//! point would be as close to collision as the disc is, so obs_dim and the meaning of a slot
+//! do not change; the law's entries 3 to 7 know nothing of obstacles.
 //!
 //! **Snapshots.** [`EnvBatch::snapshot`] turns the batch mid-episode into versioned bytes and
 //! [`EnvBatch::restore`] puts a batch of the same configuration back into that state, so that
@@ -66,7 +73,7 @@ pub struct Outputs<'a> {
     pub truncated: &'a mut [bool],
     /// (E, n) still in the episode (after autoreset: in the new one).
     pub alive: &'a mut [bool],
-    /// (E, n) collided in the last decision.
+    /// (E, n) collided in the last decision, with a pursuer or an obstacle.
     pub collided: &'a mut [bool],
     /// (E, n) closest approach to any other pursuer in the last decision [m]; +inf when no
     /// pair came within the neighbour-search cell (>= r_s).
@@ -384,7 +391,8 @@ impl Slot<'_> {
         let mut any_collision = false;
         for i in 0..self.alive.len() {
             self.min_distance[i] = world.step_min_distance()[i];
-            self.collided[i] = self.alive[i] && self.min_distance[i] < pass.collision_radius;
+            self.collided[i] = self.alive[i]
+                && (self.min_distance[i] < pass.collision_radius || world.step_obstacle_hit()[i]);
             any_collision |= self.collided[i];
         }
         for i in 0..self.alive.len() {
@@ -675,6 +683,7 @@ fn write_observations(world: &World, p: &GuidanceParams, k: usize, out: &mut [f3
     let n = world.x().len();
     let rel = world.relative();
     let (x, y, heading) = (world.x(), world.y(), world.heading());
+    let obstacles = world.sensed_obstacles();
     for (i, o) in out.chunks_exact_mut(d).enumerate().take(n) {
         o.fill(0.0);
         if !world.active()[i] {
@@ -701,8 +710,7 @@ fn write_observations(world: &World, p: &GuidanceParams, k: usize, out: &mut [f3
         let mut best = [(f64::INFINITY, usize::MAX); MAX_NEIGHBOURS];
         let kk = k.min(best.len());
         let range_sq = p.sensing_range * p.sensing_range;
-        world.for_each_candidate(i, |j| {
-            let dist_sq = distance_squared(x[i], y[i], x[j], y[j]);
+        let mut insert = |dist_sq: f64, j: usize| {
             if dist_sq <= range_sq && (dist_sq, j) < best[kk - 1] {
                 let mut slot = kk - 1;
                 while slot > 0 && (dist_sq, j) < best[slot - 1] {
@@ -711,15 +719,34 @@ fn write_observations(world: &World, p: &GuidanceParams, k: usize, out: &mut [f3
                 }
                 best[slot] = (dist_sq, j);
             }
-        });
+        };
+        world.for_each_candidate(i, |j| insert(distance_squared(x[i], y[i], x[j], y[j]), j));
+        // Obstacles after the pursuers (index n + k), by the distance to their edge.
+        for (k, disc) in obstacles.iter().enumerate() {
+            let edge = disc.clearance(x[i], y[i]).max(0.0);
+            insert(edge * edge, n + k);
+        }
         let (sin_h, cos_h) = heading[i].sin_cos();
-        for (m, &(_, j)) in best[..kk]
+        for (m, &(edge_sq, j)) in best[..kk]
             .iter()
             .enumerate()
             .filter(|(_, b)| b.1 != usize::MAX)
         {
-            let (dx, dy) = (x[j] - x[i], y[j] - y[i]);
-            let (sin_d, cos_d) = (heading[j] - heading[i]).sin_cos();
+            let ((dx, dy), other_heading) = if j < n {
+                ((x[j] - x[i], y[j] - y[i]), heading[j])
+            } else {
+                // The disc's nearest point, in the direction of its centre.
+                let disc = &obstacles[j - n];
+                let (cx, cy) = (disc.x - x[i], disc.y - y[i]);
+                let centre = cx.hypot(cy);
+                let scale = if centre > 0.0 {
+                    edge_sq.sqrt() / centre
+                } else {
+                    0.0
+                };
+                ((cx * scale, cy * scale), disc.vy.atan2(disc.vx))
+            };
+            let (sin_d, cos_d) = (other_heading - heading[i]).sin_cos();
             let base = 8 + 5 * m;
             o[base] = 1.0;
             o[base + 1] = ((dx * cos_h + dy * sin_h) / p.sensing_range) as f32;

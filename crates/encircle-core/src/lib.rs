@@ -16,6 +16,7 @@
 //! | [`guidance`] | the sliding-mode law, its no-avoidance variant and its remedies |
 //! | [`formation`] | the circular-formation law of Sepulchre, Paley & Leonard (a second baseline) |
 //! | [`safety`] | the decentralised escape-circle safety filter |
+//! | [`obstacles`] | dynamic obstacles: discs on lines or circles, their random draw |
 //! | [`scenario`] | built-in and TOML scenarios, seeded random initial conditions |
 //! | [`batch`] | E environments x n pursuers stepped in parallel |
 //! | [`config`] | [`config::EnvConfig`], the one schema of the RL environment and its defaults |
@@ -50,6 +51,7 @@ pub mod kinematics;
 pub mod limits;
 pub mod metrics;
 pub mod neighbours;
+pub mod obstacles;
 pub mod reward;
 pub mod safety;
 pub mod scenario;

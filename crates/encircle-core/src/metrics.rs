@@ -2,7 +2,8 @@
 //!
 //! Conventions (see `docs/` and the research notes): a **collision** is any pair closer than
 //! `collision_radius` [m] at any time, including the closest approach inside a step (relative
-//! speed reaches 2v); **time to enclose** is the first time after which every |e_i| stays below
+//! speed reaches 2v), or a pursuer closer than `collision_radius` to an obstacle's disc
+//! ([`crate::obstacles`]); **time to enclose** is the first time after which every |e_i| stays below
 //! `enclose_tolerance` [m] to the end of the episode; **effort** is the L1 and L2 integral of
 //! the applied acceleration and the L1 excess over the orbit's v^2 / r_d; **chattering** is the
 //! number of sign changes of S_i per second; the **safety filter's intervention rate** is the
@@ -21,8 +22,10 @@ pub struct AgentMetrics {
     /// cell at the start of a step are not measured, so infinity means no pursuer came within
     /// reach (JSON files write it as null).
     pub min_distance: f64,
-    /// Time of the first collision [s], if any.
+    /// Time of the first collision [s], with a pursuer or an obstacle, if any.
     pub collision_time: Option<f64>,
+    /// Time of the first collision with an obstacle [s], if any.
+    pub obstacle_collision_time: Option<f64>,
     /// Start of the current uninterrupted stretch with |e_i| < tolerance [s].
     pub enclosed_since: Option<f64>,
     /// Integral of |a| [m/s].
@@ -65,6 +68,7 @@ impl Default for AgentMetrics {
         Self {
             min_distance: f64::INFINITY,
             collision_time: None,
+            obstacle_collision_time: None,
             enclosed_since: None,
             effort_l1: 0.0,
             effort_l2: 0.0,
@@ -214,6 +218,14 @@ impl AgentMetrics {
         self.effort_l2 += accel * accel * dt;
     }
 
+    /// Notes a collision with an obstacle in the step that started at `t` [s]; it is a
+    /// collision too.
+    #[inline]
+    pub fn observe_obstacle(&mut self, t: f64) {
+        self.obstacle_collision_time.get_or_insert(t);
+        self.collision_time.get_or_insert(t);
+    }
+
     /// Notes a separation of `distance` [m] to some pursuer at time `t` [s].
     #[inline]
     pub fn observe_distance(&mut self, distance: f64, t: f64, collision_radius: f64) {
@@ -237,12 +249,16 @@ pub struct EpisodeSummary {
     pub enclose_tolerance: f64,
     /// Smallest pairwise distance over the episode [m].
     pub min_distance: f64,
-    /// Whether any pair came closer than the collision radius.
+    /// Whether any pair came closer than the collision radius, or any pursuer that close to an
+    /// obstacle's disc.
     pub collision: bool,
-    /// Time of the first collision [s].
+    /// Time of the first collision [s], with a pursuer or an obstacle.
     pub first_collision_time: Option<f64>,
-    /// Number of pursuers involved in a collision.
+    /// Number of pursuers involved in a collision (with a pursuer or an obstacle).
     pub colliding_pursuers: usize,
+    /// Number of pursuers that collided with an obstacle (0 without obstacles); `collision`
+    /// holds whenever it is > 0.
+    pub obstacle_collisions: usize,
     /// First time after which every pursuer stays within tolerance [s]; None if never.
     pub time_to_enclose: Option<f64>,
     /// Mean over pursuers of the integral of |a| [m/s].
@@ -277,7 +293,7 @@ impl EpisodeSummary {
     /// The unit of each field, under its serialised name, in field order: SI, as the field
     /// docs state them; "" for counts, flags and fractions. Displays of the metrics take their
     /// units from here.
-    pub const UNITS: [(&'static str, &'static str); 21] = [
+    pub const UNITS: [(&'static str, &'static str); 22] = [
         ("duration", "s"),
         ("pursuers", ""),
         ("collision_radius", "m"),
@@ -286,6 +302,7 @@ impl EpisodeSummary {
         ("collision", ""),
         ("first_collision_time", "s"),
         ("colliding_pursuers", ""),
+        ("obstacle_collisions", ""),
         ("time_to_enclose", "s"),
         ("mean_effort_l1", "m/s"),
         ("mean_effort_l2", "m^2/s^3"),
@@ -336,6 +353,10 @@ pub fn summarize(
             .filter_map(|a| a.collision_time)
             .reduce(f64::min),
         colliding_pursuers: agents.iter().filter(|a| a.collision_time.is_some()).count(),
+        obstacle_collisions: agents
+            .iter()
+            .filter(|a| a.obstacle_collision_time.is_some())
+            .count(),
         time_to_enclose,
         mean_effort_l1: agents.iter().map(|a| a.effort_l1).sum::<f64>() / n,
         mean_effort_l2: agents.iter().map(|a| a.effort_l2).sum::<f64>() / n,

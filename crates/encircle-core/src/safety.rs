@@ -82,11 +82,33 @@
 //! The filter sees only what a pursuer senses: positions and headings of the neighbours within
 //! [`SafetyFilter::sensing_range`] (default the law's r_s = 50 m), never their accelerations.
 //! All pursuers are assumed to share the speed v and the bound a_max.
+//!
+//! # Moving obstacles
+//!
+//! An obstacle ([`crate::obstacles`]) is a neighbour that moves on its own path. The filter
+//! senses its centre p_o, its velocity u_o and its radius R_o when its edge is within the
+//! sensing range, and models it as a point that goes on at u_o without reacting. The barrier
+//! is the pursuer's escape circle against the obstacle where it is now: escaping on the circle
+//! of centre c_i and radius R, the pursuer's smallest distance to a point at rest at p_o is
+//! `| |c_i - p_o| - R |`, so
+//!
+//! ```text
+//! h = | |c_i - p_o| - R | - D - R_o,
+//! h' = sign(q) u . (v beta_i t_i - u_o),   q = |c_i - p_o| - R,   u = (c_i - p_o) / |c_i - p_o|,
+//! ```
+//!
+//! with the obstacle's known velocity in the rate (a time-varying barrier with a measured
+//! drift). The pursuer takes the whole condition `h' >= -gamma_dt h` under either kind: the
+//! obstacle shares none of it, and its motion is sensed rather than assumed worst. The disc
+//! radius adds to the margin D. Escaping zeroes the pursuer's own share, so the condition can
+//! be infeasible when an obstacle moves towards the escape circle faster than the margin
+//! allows; then the least violation is taken, as for pursuers.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{require_positive, EncircleError, Result};
 use crate::kinematics::{wrap_angle, PursuerState};
+use crate::obstacles::DiscState;
 
 /// Who takes responsibility for a pair's barrier condition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -322,6 +344,74 @@ fn constraint_of(
     }
 }
 
+/// The escape-circle barrier of the pursuer against an obstacle `disc` in the sense `turn`
+/// (-1 right, +1 left), and its constraint on the pursuer's a (see the module docs, "Moving
+/// obstacles").
+#[inline]
+fn obstacle_branch(
+    config: &SafetyFilter,
+    own: &PursuerState,
+    (si, ci): (f64, f64),
+    disc: &DiscState,
+    speed: f64,
+    accel_max: f64,
+    decay: f64,
+    turn: f64,
+) -> Constraint {
+    let radius = speed * speed / accel_max;
+    let dcx = own.x - turn * radius * si - disc.x;
+    let dcy = own.y + turn * radius * ci - disc.y;
+    let centre = dcx.hypot(dcy);
+    let q = centre - radius;
+    let barrier = q.abs() - config.margin - disc.radius;
+    let side = if q >= 0.0 { 1.0 } else { -1.0 };
+    let (ux, uy) = if centre > 0.0 {
+        (dcx / centre, dcy / centre)
+    } else {
+        (0.0, 0.0)
+    };
+    let g_own = side * (ux * ci + uy * si);
+    // The disc's own motion, sensed, enters whole: it neither cooperates nor reacts.
+    let rhs = -decay * barrier + side * (ux * disc.vx + uy * disc.vy);
+    Constraint {
+        slope: -turn * speed * g_own / accel_max,
+        bound: rhs - speed * g_own,
+        barrier,
+    }
+}
+
+/// The larger of the right and the left escape's barrier against `disc` (the right one on a
+/// tie within [`TIE`]), and the constraint of that branch.
+#[inline]
+fn obstacle_constraint(
+    config: &SafetyFilter,
+    own: &PursuerState,
+    own_sin_cos: (f64, f64),
+    disc: &DiscState,
+    speed: f64,
+    accel_max: f64,
+    decay: f64,
+) -> Constraint {
+    let branch = |turn| {
+        obstacle_branch(
+            config,
+            own,
+            own_sin_cos,
+            disc,
+            speed,
+            accel_max,
+            decay,
+            turn,
+        )
+    };
+    let (right, left) = (branch(-1.0), branch(1.0));
+    if left.barrier > right.barrier + TIE {
+        left
+    } else {
+        right
+    }
+}
+
 /// The interval of a satisfying every constraint relaxed by `relax` [m/s], intersected with
 /// `[-a_max, a_max]`; `lo > hi` when it is empty.
 #[inline]
@@ -366,6 +456,7 @@ pub fn filter(
     accel_max: f64,
     dt: f64,
     neighbours: &[PursuerState],
+    obstacles: &[DiscState],
 ) -> FilterOutcome {
     let nominal = a_nom.clamp(-accel_max, accel_max);
     let range_sq = config.sensing_range * config.sensing_range;
@@ -373,7 +464,8 @@ pub fn filter(
         let (dx, dy) = (own.x - other.x, own.y - other.y);
         dx * dx + dy * dy <= range_sq
     };
-    if !neighbours.iter().any(in_range) {
+    let disc_in_range = |disc: &DiscState| disc.clearance(own.x, own.y) <= config.sensing_range;
+    if !neighbours.iter().any(in_range) && !obstacles.iter().any(disc_in_range) {
         // Nobody sensed: no constraint, the nominal command stands.
         return FilterOutcome {
             accel: nominal,
@@ -391,6 +483,14 @@ pub fn filter(
             .map(move |other| {
                 constraint_of(config, own, own_sin_cos, other, speed, accel_max, decay)
             })
+            .chain(
+                obstacles
+                    .iter()
+                    .filter(move |&disc| disc_in_range(disc))
+                    .map(move |disc| {
+                        obstacle_constraint(config, own, own_sin_cos, disc, speed, accel_max, decay)
+                    }),
+            )
     };
     // One pass for the barrier and the unrelaxed interval, as `interval(sensed(), a_max, 0)`.
     let (mut barrier, mut lo, mut hi, mut empty) = (f64::INFINITY, -accel_max, accel_max, false);
@@ -476,7 +576,7 @@ mod tests {
                 if filtered[i] {
                     others.clear();
                     others.extend((0..n).filter(|&j| j != i).map(|j| states[j]));
-                    let out = filter(config, &states[i], V, nominal[i], A_MAX, DT, &others);
+                    let out = filter(config, &states[i], V, nominal[i], A_MAX, DT, &others, &[]);
                     accel[i] = out.accel;
                     infeasible += usize::from(out.infeasible);
                 }
@@ -613,7 +713,7 @@ mod tests {
         // Head-on 60 m apart: outside the default 50 m, inside 100 m.
         let (own, other) = (at(0.0, 0.0, 0.0), at(60.0, 0.0, PI));
         let near = SafetyFilter::default();
-        let out = filter(&near, &own, V, 0.0, A_MAX, DT, &[other]);
+        let out = filter(&near, &own, V, 0.0, A_MAX, DT, &[other], &[]);
         assert_eq!(
             (out.accel, out.intervened, out.barrier),
             (0.0, false, f64::INFINITY)
@@ -622,7 +722,7 @@ mod tests {
             sensing_range: 100.0,
             ..near
         };
-        let out = filter(&far, &own, V, 0.0, A_MAX, DT, &[other]);
+        let out = filter(&far, &own, V, 0.0, A_MAX, DT, &[other], &[]);
         assert!(out.intervened && out.accel < 0.0 && out.barrier.is_finite());
     }
 
@@ -635,7 +735,7 @@ mod tests {
                 gain,
                 ..Default::default()
             };
-            filter(&config, &own, V, 0.0, A_MAX, dt, &[other]).accel
+            filter(&config, &own, V, 0.0, A_MAX, dt, &[other], &[]).accel
         };
         // A larger gain lets the pair use more of its margin: a milder correction.
         assert!(run(1.0, DT) < run(4.0, DT) && run(4.0, DT) < 0.0);
@@ -649,7 +749,7 @@ mod tests {
         let own = at(0.0, 0.0, 0.0);
         let others = [at(0.0, 3.0, 0.0), at(30.0, -8.0, 2.0)];
         let config = SafetyFilter::default();
-        let out = filter(&config, &own, V, 10.0, A_MAX, DT, &others);
+        let out = filter(&config, &own, V, 10.0, A_MAX, DT, &others, &[]);
         assert!(out.infeasible && out.barrier < 0.0);
         let decay = (-(-config.gain * DT).exp_m1()) / DT;
         let worst = |a: f64| {
@@ -718,7 +818,7 @@ mod tests {
                 kind: if worst { FilterKind::WorstCase } else { FilterKind::Reciprocal },
                 ..Default::default()
             };
-            let out = filter(&config, &at(0.0, 0.0, heading), V, a_nom, A_MAX, DT, &others);
+            let out = filter(&config, &at(0.0, 0.0, heading), V, a_nom, A_MAX, DT, &others, &[]);
             prop_assert!(out.accel.abs() <= A_MAX, "{}", out.accel);
         }
 
@@ -736,8 +836,8 @@ mod tests {
             shuffled.reverse();
             let k = rotate % shuffled.len();
             shuffled.rotate_left(k);
-            let a = filter(&config, &own, V, a_nom, A_MAX, DT, &others);
-            let b = filter(&config, &own, V, a_nom, A_MAX, DT, &shuffled);
+            let a = filter(&config, &own, V, a_nom, A_MAX, DT, &others, &[]);
+            let b = filter(&config, &own, V, a_nom, A_MAX, DT, &shuffled, &[]);
             prop_assert_eq!(a.accel.to_bits(), b.accel.to_bits());
             prop_assert_eq!((a.intervened, a.infeasible), (b.intervened, b.infeasible));
         }
@@ -756,7 +856,7 @@ mod tests {
                 .filter(|o| o.x * o.x + o.y * o.y <= config.sensing_range * config.sensing_range)
                 .map(|o| constraint(&config, &own, o, V, A_MAX, decay))
                 .collect();
-            let out = filter(&config, &own, V, a_nom, A_MAX, DT, &others);
+            let out = filter(&config, &own, V, a_nom, A_MAX, DT, &others, &[]);
             if sensed.iter().all(|c| c.slope * a_nom >= c.bound) {
                 prop_assert_eq!(out.accel, a_nom);
                 prop_assert!(!out.intervened);

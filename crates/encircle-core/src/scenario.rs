@@ -31,6 +31,10 @@
 //! `n` (default 6), `range = [200.0, 700.0]` [m], `bearing = [0.05, 1.5707963267948966]` [rad];
 //! the polar angle is uniform on [0, 2 pi).
 //!
+//! An `[obstacles]` table adds dynamic obstacles ([`crate::obstacles`]): `count`, `radius` [m],
+//! `speed` (in units of v) and `motion = "line"` or `"circle"`, drawn at each reset, or
+//! `list = [{radius, x, y, vx, vy}, {radius, cx, cy, orbit_radius, angular_speed, phase}]`.
+//!
 //! Every field is checked: `name` is an identifier (letters, digits, `_` and `-`, at most 64
 //! characters: it names output folders, never a path), `dt <= duration` (a run has at least one
 //! step), intervals are `[min, max]` with exactly two finite numbers, `min <= max` and a finite
@@ -50,6 +54,7 @@ use crate::error::{number, require_finite, require_non_negative, EncircleError, 
 use crate::guidance::GuidanceParams;
 use crate::kinematics::{wrap_angle, PursuerState, TargetState};
 use crate::limits::{self, MAX_SCENARIO_FILE_BYTES};
+use crate::obstacles::{Motion, Obstacle, ObstacleSpec, RandomObstacles};
 
 /// Largest magnitude of a coordinate or range [m]: squares of distances between such points
 /// stay far from overflow and are exact to well below a metre.
@@ -271,6 +276,8 @@ pub struct Scenario {
     pub dt: f64,
     /// Initial conditions.
     pub layout: Layout,
+    /// Dynamic obstacles ([`crate::obstacles`]); `None` (the built-ins but `obstacles`): none.
+    pub obstacles: Option<ObstacleSpec>,
 }
 
 #[derive(Deserialize)]
@@ -287,6 +294,8 @@ struct ScenarioFile {
     dt: Option<f64>,
     pursuers: Option<Vec<PursuerEntry>>,
     random_annulus: Option<RandomAnnulusEntry>,
+    #[serde(default)]
+    obstacles: Option<ObstacleSpec>,
 }
 
 /// What [`Scenario::to_toml`] writes: the same keys, every one given.
@@ -302,15 +311,18 @@ struct ScenarioOut<'a> {
     pursuers: Option<Vec<PursuerEntry>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     random_annulus: Option<RandomAnnulus>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    obstacles: Option<&'a ObstacleSpec>,
 }
 
 /// Names of the built-in scenarios.
-pub const BUILTIN: [&str; 5] = [
+pub const BUILTIN: [&str; 6] = [
     "paper-six",
     "paper-join",
     "swarm-10",
     "swarm-20",
     "random-annulus",
+    "obstacles",
 ];
 
 const DEFAULT_DURATION: f64 = 60.0;
@@ -326,6 +338,7 @@ impl Scenario {
             duration,
             dt: DEFAULT_DT,
             layout,
+            obstacles: None,
         }
     }
 
@@ -373,6 +386,20 @@ impl Scenario {
                 120.0,
                 Layout::RandomAnnulus(RandomAnnulus::default()),
             ),
+            "obstacles" => Self {
+                obstacles: Some(ObstacleSpec::Random(RandomObstacles {
+                    count: 3,
+                    radius: 10.0,
+                    speed: 0.5,
+                    motion: Motion::Line,
+                })),
+                ..Self::new(
+                    "obstacles",
+                    "The paper's six pursuers and three discs (r = 10 m) crossing at v / 2",
+                    60.0,
+                    polar(&PAPER_SIX),
+                )
+            },
             _ => {
                 return Err(EncircleError::UnknownOption {
                     what: "scenario".into(),
@@ -434,6 +461,7 @@ impl Scenario {
             duration: raw.duration.unwrap_or(DEFAULT_DURATION),
             dt: raw.dt.unwrap_or(DEFAULT_DT),
             layout,
+            obstacles: raw.obstacles,
         };
         scenario.validate()?;
         Ok(scenario)
@@ -454,6 +482,7 @@ impl Scenario {
             dt: self.dt,
             pursuers,
             random_annulus,
+            obstacles: self.obstacles.as_ref(),
         };
         // Serialising plain numbers and strings cannot fail.
         toml::to_string(&file).unwrap_or_default()
@@ -509,6 +538,9 @@ impl Scenario {
                 }
                 require_interval("random_annulus.bearing", a.bearing)?;
             }
+        }
+        if let Some(obstacles) = &self.obstacles {
+            obstacles.validate()?;
         }
         Ok(())
     }
@@ -567,6 +599,26 @@ impl Scenario {
                 }
             }
         }
+    }
+
+    /// The episode's obstacles into `out`, drawn from `rng` when they are random: what a reset
+    /// draws after [`Scenario::fill_initial_states`] (nothing without obstacles).
+    pub fn fill_obstacles(&self, rng: &mut ChaCha8Rng, out: &mut Vec<Obstacle>) {
+        match &self.obstacles {
+            Some(spec) => spec.fill(rng, &self.target, &self.params, self.duration, out),
+            None => out.clear(),
+        }
+    }
+
+    /// The initial states and obstacles for `seed`, drawn as an environment's reset on its
+    /// stream 0 draws them.
+    pub fn initial_world(&self, seed: u64) -> (Vec<PursuerState>, Vec<Obstacle>) {
+        let mut rng = env_rng(seed, 0);
+        let mut states = vec![PursuerState::default(); self.num_pursuers()];
+        self.fill_initial_states(&mut rng, &mut states);
+        let mut obstacles = Vec::new();
+        self.fill_obstacles(&mut rng, &mut obstacles);
+        (states, obstacles)
     }
 
     /// The initial states for `seed` (environment 0's stream).

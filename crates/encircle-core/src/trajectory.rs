@@ -14,6 +14,7 @@ use crate::kinematics::{PursuerState, TargetState};
 use crate::limits;
 use crate::metrics::{AgentMetrics, EpisodeSummary};
 use crate::neighbours::SearchMethod;
+use crate::obstacles::Obstacle;
 use crate::scenario::{require_coordinates, MAX_COORDINATE};
 
 /// Options of [`simulate`] besides the law's parameters.
@@ -74,6 +75,10 @@ pub struct Trajectory {
     pub bearing: Vec<f64>,
     /// (steps + 1,): smallest pairwise distance at each sample [m].
     pub min_distance: Vec<f64>,
+    /// (m,): radius of each obstacle [m] (m = 0 without obstacles).
+    pub obstacle_radius: Vec<f64>,
+    /// (steps + 1, m, 2): x [m], y [m] of each obstacle's centre at each sample.
+    pub obstacles: Vec<f64>,
     /// Per-pursuer metrics at the end.
     pub agents: Vec<AgentMetrics>,
     /// Episode summary at the end.
@@ -118,17 +123,18 @@ pub fn simulate(
     params: GuidanceParams,
     options: SimOptions,
 ) -> Result<Trajectory> {
-    simulate_with(initial, target, params, options, |_| Ok(()))
+    simulate_with(initial, target, params, options, &[], |_| Ok(()))
 }
 
-/// [`simulate`], calling `between_chunks(steps_done)` after every [`CHUNK_PURSUER_STEPS`] /
-/// n steps; an error from it ends the run with that error. The run itself is the same
-/// whatever the chunks.
+/// [`simulate`] among `obstacles` ([`crate::obstacles`], none for an empty slice), calling
+/// `between_chunks(steps_done)` after every [`CHUNK_PURSUER_STEPS`] / n steps; an error from
+/// it ends the run with that error. The run itself is the same whatever the chunks.
 pub fn simulate_with(
     initial: &[PursuerState],
     target: TargetState,
     params: GuidanceParams,
     options: SimOptions,
+    obstacles: &[Obstacle],
     mut between_chunks: impl FnMut(usize) -> Result<()>,
 ) -> Result<Trajectory> {
     require_positive("dt", options.dt)?;
@@ -146,7 +152,8 @@ pub fn simulate_with(
             "needs at least one pursuer, shape (n, 3)",
         ));
     }
-    limits::check_trajectory(options.steps, initial.len())?;
+    // An obstacle's samples take less room than a pursuer's.
+    limits::check_trajectory(options.steps, initial.len() + obstacles.len())?;
     for (k, s) in initial.iter().enumerate() {
         require_coordinates(&format!("states[{k}]"), &[s.x, s.y])?;
     }
@@ -175,6 +182,8 @@ pub fn simulate_with(
     };
     let mut sim = BatchSim::new(config)?;
     sim.reset_env(0, initial, target)?;
+    sim.set_obstacles(0, obstacles)?;
+    let m = obstacles.len();
     let steps = options.steps;
     let mut traj = Trajectory {
         n,
@@ -190,6 +199,8 @@ pub fn simulate_with(
         los_angle: Vec::with_capacity((steps + 1) * n),
         bearing: Vec::with_capacity((steps + 1) * n),
         min_distance: Vec::with_capacity(steps + 1),
+        obstacle_radius: obstacles.iter().map(Obstacle::radius).collect(),
+        obstacles: Vec::with_capacity((steps + 1) * m * 2),
         agents: Vec::new(),
         summary: sim.summary(0),
     };
@@ -206,6 +217,11 @@ pub fn simulate_with(
             traj.bearing.push(rel.bearing);
         }
         traj.min_distance.push(sim.min_pair_distance(0, cell));
+        let world = sim.world(0);
+        for o in world.obstacles() {
+            let disc = o.at(world.time());
+            traj.obstacles.extend_from_slice(&[disc.x, disc.y]);
+        }
     };
     record_sample(&mut sim, &mut traj);
     let chunk = (CHUNK_PURSUER_STEPS / n).max(1);
@@ -265,7 +281,7 @@ mod tests {
         let options = SimOptions::steps(30_000);
         let plain = simulate(&initial, s.target, s.params, options).unwrap();
         let mut calls = vec![];
-        let chunked = simulate_with(&initial, s.target, s.params, options, |done| {
+        let chunked = simulate_with(&initial, s.target, s.params, options, &[], |done| {
             calls.push(done);
             Ok(())
         })
@@ -280,7 +296,7 @@ mod tests {
                 .take_while(|&k| k < 30_000)
                 .collect::<Vec<_>>()
         );
-        let stopped = simulate_with(&initial, s.target, s.params, options, |done| {
+        let stopped = simulate_with(&initial, s.target, s.params, options, &[], |done| {
             Err(EncircleError::Interrupted { done })
         });
         assert_eq!(
