@@ -47,6 +47,14 @@ RUN_METRIC_UNITS = {
 }
 
 
+OBSTACLES_HELP = (
+    "a TOML inline table: '{count = 3, radius = 10.0, speed = 0.5, motion = \"line\"}' "
+    "(drawn per episode; speed in units of v, motion line or circle) or '{list = [{radius = "
+    "5.0, x = 0.0, y = 300.0, vx = 0.0, vy = -20.0}]}' (docs/environment.md); default the "
+    "scenario's"
+)
+
+
 def _law_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """The guidance parameters the user changed on the command line."""
     changes: dict[str, Any] = {}
@@ -210,6 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--boundary-layer", type=float, help="boundary layer phi [m/s]; 0 = sign")
     run.add_argument("--accel-max", type=float, help="saturation a_max [m/s^2]")
     run.add_argument("--no-avoidance", action="store_true", help="switch the repulsion off")
+    run.add_argument(
+        "--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}"
+    )
 
     evaluate = commands.add_parser(
         "eval", help="Monte Carlo collision-rate evaluation of a controller on seeded episodes"
@@ -252,6 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("none", "reciprocal", "worst-case"),
         help="the decentralised safety filter applied to the controller's acceleration "
         "(docs/safety.md), default none",
+    )
+    evaluate.add_argument(
+        "--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}"
     )
     evaluate.add_argument("--batch", type=_count(1), default=64, help="episodes simulated at once")
     _add_output_options(evaluate, None)
@@ -318,6 +332,8 @@ def run_command(args: argparse.Namespace) -> list[Path]:
     changes = _law_overrides(args)
     if changes:
         scenario = scenario.with_params(scenario.params.replace(**changes))
+    if args.obstacles is not None:
+        scenario = scenario.with_obstacles(args.obstacles)
     final = args.out / scenario.name
     with atomic.output_folder(final, overwrite=args.overwrite) as staging:
         metrics, written = run_scenario(
@@ -355,6 +371,7 @@ def evaluate_command(args: argparse.Namespace) -> list[Path]:
             "collision_radius": args.collision_radius,
             "enclose_tolerance": args.enclose_tolerance,
             "safety_filter": args.safety_filter,
+            "obstacles": args.obstacles,
         },
     )
     with tqdm(total=len(seeds), desc=controller.name, unit="episode") as bar:

@@ -86,6 +86,30 @@ and r_ij / r_s in [0, 1]) except e_i / r_d, in [-1, float32 max]: the space's bo
 | 7 | a_law / a_max | the law's command, which a residual corrects |
 | 8+5m .. 12+5m | m-th neighbour: mask, x/r_s, y/r_s, cos dchi, sin dchi | local traffic |
 
+**Dynamic obstacles** (`obstacles`, off by default; the `obstacles` scenario and a scenario
+file's `[obstacles]` table set them too): discs of radius R [m] whose centres move on straight
+lines at constant velocity, `{list = [{radius, x, y, vx, vy}]}`, or on circles,
+`{list = [{radius, cx, cy, orbit_radius, angular_speed, phase}]}` (orbit radius [m], angular
+speed [rad/s], > 0 counter-clockwise, phase [rad]), their positions exact functions of time.
+`{count, radius, speed, motion = "line" | "circle"}` draws `count` of them at each reset from
+the environment's seeded stream, after the pursuers (so the pursuers are those of the run
+without obstacles), at `speed` times the pursuers' v: a line passes a point drawn uniformly in
+the disc of radius r_d about the target, in a uniform direction, at a time uniform in
+[0, the scenario's duration]; a circle has its centre drawn the same way, an orbit radius
+uniform in [r_d / 2, r_d], either sense with probability 1/2 and a uniform phase, so both
+cross the desired circle. A pursuer **collides** with an obstacle when the closest approach of
+its centre to the disc's inside a physics step is below `collision_radius` + R: that sets the
+step output `collided`, is acted on by `on_collision` and penalised like a collision between
+pursuers, and counts in the summary's `collision` (and `first_collision_time`,
+`colliding_pursuers`); `obstacle_collisions` counts the pursuers that hit an obstacle.
+`min_distance` stays the pairwise separation of pursuers. Obstacles are **sensed** like
+pursuers: one fills a neighbour slot above with the nearest point of its disc (x/r_s, y/r_s),
+ranked with the pursuers by distance and listed when that point is within r_s, dchi the
+direction of its velocity (0 for a resting disc) minus i's heading; obs_dim does not change,
+so policies trained without obstacles can be evaluated among them. The paper's law (entries
+3-7) does not know them; the safety filter treats each as a neighbour that keeps its sensed
+velocity, its radius added to the margin (`docs/safety.md`, the `safety` module docs).
+
 **State** (`state()`, for centralised critics): [x, y, cos chi, sin chi] of every pursuer,
 positions relative to the target over r_d, float32, in `state_space` = Box(-inf, inf, (4 n,)).
 

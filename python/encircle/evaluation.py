@@ -17,7 +17,11 @@ on (``on_collision="penalize"``), so every episode lasts ``max_time``. With a sa
 (``safety_filter="reciprocal"`` or ``"worst-case"``, see ``docs/safety.md``) every controller's
 acceleration goes through it, and the records carry its intervention rate (fraction of
 pursuer-steps it changed), mean correction |a - a_nom| [m/s^2] and infeasible steps (all 0
-without a filter).
+without a filter). With dynamic obstacles (``obstacles=``, see ``docs/environment.md``) a
+pursuer that comes closer than ``collision_radius`` to an obstacle's disc collides too: the
+record's ``collision`` (and ``colliding_pursuers``) count both kinds, and
+``obstacle_collisions`` is the number of pursuers that hit an obstacle, so an episode with
+``obstacle_collisions > 0`` always has ``collision``.
 """
 
 from __future__ import annotations
@@ -47,6 +51,8 @@ __all__ = [
 ANALYTIC = ("sliding-mode", "no-avoidance", "circular-formation")
 # The keywords of the safety filter, which an evaluation applies to any controller.
 FILTER_FIELDS = ("safety_filter", "filter_range", "filter_margin", "filter_gain")
+# The keywords of the world's perturbations, which an evaluation applies to any controller.
+WORLD_FIELDS = ("obstacles",)
 
 
 @dataclass(frozen=True)
@@ -110,6 +116,7 @@ class EpisodeRecord:
     filter_intervention_rate: float = 0.0
     filter_mean_correction: float = 0.0
     filter_infeasible_steps: int = 0
+    obstacle_collisions: int = 0
 
 
 def run_episodes(
@@ -126,9 +133,10 @@ def run_episodes(
 
     The episodes are those of ``config`` (an :class:`encircle.EnvConfig`, default the
     defaults) with the keywords ``changes`` applied: its scenario, ``n_pursuers``, ``params``,
-    ``max_time``, ``collision_radius``, ``enclose_tolerance`` and the safety filter
+    ``max_time``, ``collision_radius``, ``enclose_tolerance``, the safety filter
     (``safety_filter``, ``filter_range``, ``filter_margin``, ``filter_gain``), which wraps any
-    controller, the law or a policy. A learned controller keeps
+    controller, the law or a policy, and the world's perturbations (``WORLD_FIELDS``:
+    ``obstacles``). A learned controller keeps
     the rest of the configuration it was trained with (control mode, decision interval,
     residual scale, observation). ``progress`` is an optional callable taking the number of
     episodes just finished. ``threads`` are the engine's worker threads, as for
@@ -158,6 +166,7 @@ def controller_config(controller: Controller, episodes: EnvConfig) -> EnvConfig:
         # A policy trained with light metrics is still evaluated on every metric.
         "metrics": "full",
         **{name: getattr(episodes, name) for name in FILTER_FIELDS},
+        **{name: getattr(episodes, name) for name in WORLD_FIELDS},
     }
     if controller.policy is None:
         params = episodes.params or episodes.resolved_scenario.params
@@ -224,6 +233,7 @@ def _record(name: str, seed: int, m: dict[str, Any]) -> EpisodeRecord:
         filter_intervention_rate=float(m["filter_intervention_rate"]),
         filter_mean_correction=float(m["filter_mean_correction"]),
         filter_infeasible_steps=int(m["filter_infeasible_steps"]),
+        obstacle_collisions=int(m["obstacle_collisions"]),
     )
 
 

@@ -263,6 +263,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
             np.array(self._core.target(0)),
             alive=alive,
             highlight=self._core.collided[0].copy(),
+            obstacles=self._core.obstacles(0),
         )
 
     def _show(self, frame: np.ndarray) -> None:

@@ -60,6 +60,7 @@ BAND_BINS = 300
 BAND_QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 ANIMATION_DPI = 80
 _LINESTYLES = ("-", "--", ":", "-.")
+OBSTACLE_COLOUR = "0.45"
 
 
 class TrajectoryLike(Protocol):
@@ -78,6 +79,7 @@ class TrajectoryLike(Protocol):
     min_distance: np.ndarray  # (T+1,) minimum pairwise distance [m]
     target: np.ndarray  # (2,) [m]
     radius: float  # r_d [m]
+    # Optional: obstacles (T+1, m, 2) centres [m] and obstacle_radius (m,) [m]; none if absent.
 
 
 def plot_overview(
@@ -272,7 +274,7 @@ def animate(
     long runs play at a lower frame rate rather than faster. Each pursuer leaves a trail of the
     last ``trail_seconds`` [s]. With ``collision_radius`` [m] each pursuer carries a disc of half
     that radius, so two discs touch exactly at a collision, and a disc gets a black rim while
-    its pursuer is in one.
+    its pursuer is in one. Obstacles (if the run has any) are grey discs of their radius.
     Returns ``path``.
     """
     run = _load(traj)
@@ -333,6 +335,12 @@ def animate(
             disc.set_facecolor((*colours[i][:3], 0.3))
             ax.add_patch(disc)
             discs.append(disc)
+    obstacles = [
+        Circle(tuple(run.obstacles[0, k]), r, color=OBSTACLE_COLOUR, alpha=0.6, lw=0, zorder=2)
+        for k, r in enumerate(run.obstacle_radius)
+    ]
+    for disc in obstacles:
+        ax.add_patch(disc)
     clock = ax.set_title(" ", loc="left", fontsize=10)
     # Laying out a new string costs more than drawing the rest of a frame; whole seconds repeat
     # for many frames and hit matplotlib's text cache, and are precise enough for a long run.
@@ -354,9 +362,12 @@ def animate(
             for i, disc in enumerate(discs):
                 disc.set_center(tuple(pos[i, :2]))
                 disc.set_linewidth(2.0 if hit[i] else 0.0)
+        for j, disc in enumerate(obstacles):
+            disc.set_center(tuple(run.obstacles[k, j]))
         clock.set_text(f"t = {times[k]:.{decimals}f} s")
 
-    frames = _blit_frames(fig, [*trails, *discs, dots, heads, clock], update, ks)
+    dynamic = [*obstacles, *trails, *discs, dots, heads, clock]
+    frames = _blit_frames(fig, dynamic, update, ks)
     save_video(frames, path, fps=frame_rate)
     return path
 
@@ -415,6 +426,8 @@ class _Run:
     min_distance: np.ndarray
     target: np.ndarray
     radius: float
+    obstacles: np.ndarray  # (T+1, m, 2) centres [m]; m = 0 without obstacles
+    obstacle_radius: np.ndarray  # (m,) [m]
 
 
 def _load(traj: TrajectoryLike) -> _Run:
@@ -438,7 +451,20 @@ def _load(traj: TrajectoryLike) -> _Run:
         arrays[name] = np.asarray(getattr(traj, name))
         if arrays[name].shape != shape:
             raise ValueError(f"traj.{name} must have shape {shape}, got {arrays[name].shape}")
-    return _Run(states=states, radius=float(traj.radius), **arrays)
+    radii = np.asarray(getattr(traj, "obstacle_radius", np.zeros(0)), dtype=float)
+    obstacles = np.asarray(getattr(traj, "obstacles", np.zeros((samples, 0, 2))), dtype=float)
+    if radii.ndim != 1 or obstacles.shape != (samples, len(radii), 2):
+        raise ValueError(
+            f"traj.obstacles must have shape {(samples, len(radii), 2)} for "
+            f"{len(radii)} obstacle radii, got {obstacles.shape}"
+        )
+    return _Run(
+        states=states,
+        radius=float(traj.radius),
+        obstacles=obstacles,
+        obstacle_radius=radii,
+        **arrays,
+    )
 
 
 def new_figure(figsize: tuple[float, float], dpi: float = DPI) -> Figure:
@@ -514,6 +540,12 @@ def _draw_trajectories(ax: Axes, run: _Run, colours: Sequence[Colour]) -> None:
     states = run.states
     stride = max(1, -(-len(states) // MAX_PLOT_POINTS))
     _draw_scene(ax, run)
+    # Obstacles: their paths dotted, their discs where the run ends.
+    for k, r in enumerate(run.obstacle_radius):
+        path = run.obstacles[::stride, k]
+        ax.plot(path[:, 0], path[:, 1], color=OBSTACLE_COLOUR, lw=0.8, ls=":")
+        end = tuple(run.obstacles[-1, k])
+        ax.add_patch(Circle(end, r, color=OBSTACLE_COLOUR, alpha=0.6, lw=0, zorder=2))
     for i, c in enumerate(colours):
         xy = states[::stride, i, :2]
         ax.plot(xy[:, 0], xy[:, 1], color=c, lw=1.0)

@@ -37,6 +37,7 @@ GRID_RGB = (232, 232, 232)
 CIRCLE_RGB = (150, 150, 150)
 TARGET_RGB = (0, 0, 0)
 DEAD_RGB = (175, 175, 175)
+OBSTACLE_RGB = (90, 90, 90)
 HIGHLIGHT_RGB = (230, 0, 0)
 # Tableau-10 without its red and grey, which are reserved for highlighted and dead pursuers.
 PALETTE_RGB = (
@@ -255,6 +256,7 @@ class Renderer:
         self._palette = palette
         self._trail_palette = palette // 2 + 128
         self._dead = np.array(DEAD_RGB, np.uint8)
+        self._obstacle = np.array(OBSTACLE_RGB, np.uint8)
         self._highlight = np.array(HIGHLIGHT_RGB, np.uint8)
 
         self._background = self._make_background()
@@ -302,6 +304,7 @@ class Renderer:
         *,
         alive: ArrayLike | None = None,
         highlight: ArrayLike | None = None,
+        obstacles: ArrayLike | None = None,
         out: NDArray[np.uint8] | None = None,
     ) -> NDArray[np.uint8]:
         """Draws one frame.
@@ -314,6 +317,9 @@ class Renderer:
                 or sensing ring.
             highlight: optional bool mask ``(n,)``; highlighted pursuers (e.g. collided ones) are
                 drawn red, which takes precedence over grey.
+            obstacles: optional ``(m, 3)`` array of obstacle discs, centre x, y [m] and radius
+                [m] (:meth:`encircle._native.EnvBatch.obstacles`), drawn in dark grey under the
+                pursuers at their true size (at least one pixel).
             out: optional C-contiguous ``(height, width, 3)`` uint8 array to draw into. This is
                 the fast path: reusing one buffer across frames avoids allocating a frame.
 
@@ -334,6 +340,12 @@ class Renderer:
 
         if self._trail:
             self._draw_trail(pixels, pos, tgt)
+        if obstacles is not None:
+            discs = _as_float_array("obstacles", obstacles, (None, 3))
+            o_rows, o_cols = self._to_pixel(discs[:, :2], tgt)
+            for row, col, radius in zip(o_rows, o_cols, discs[:, 2], strict=True):
+                stencil = _disk_offsets(max(radius * self._scale, 0.5))
+                self._paint(pixels, row[None], col[None], stencil, self._obstacle[None])
         if n == 0:
             return frame
 

@@ -394,6 +394,11 @@ impl PyEnvConfig {
     fn metrics(&self) -> &'static str {
         self.0.metrics.name()
     }
+    /// None (the scenario's), `{count, radius, speed, motion}` or `{list: [...]}` as a dict.
+    #[getter]
+    fn obstacles(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        Ok(pythonize(py, &self.0.obstacles)?.unbind())
+    }
 
     fn __reduce__(slf: &Bound<'_, Self>) -> PyResult<(Py<PyAny>, (String,))> {
         let from_toml = slf.get_type().getattr("from_toml")?.unbind();

@@ -7,7 +7,8 @@ use encircle_core::config::{AutoReset, EnvConfig, RunOptions};
 use encircle_core::env::{EnvBatch, Outputs};
 use encircle_core::EncircleError;
 use numpy::{
-    PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadwriteArray, PyUntypedArrayMethods,
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadwriteArray,
+    PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
@@ -381,6 +382,24 @@ impl PyEnvBatch {
             .world(env_index(&engine.inner, env)?)
             .target();
         Ok((t.x, t.y))
+    }
+
+    /// (m, 3) obstacles of environment `env` now: centre x [m], y [m] and radius [m]
+    /// (m = 0 without obstacles).
+    fn obstacles<'py>(&self, py: Python<'py>, env: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let engine = self.engine()?;
+        let world = engine.inner.sim().world(env_index(&engine.inner, env)?);
+        let flat: Vec<f64> = world
+            .obstacles()
+            .iter()
+            .flat_map(|o| {
+                let disc = o.at(world.time());
+                [disc.x, disc.y, disc.radius]
+            })
+            .collect();
+        Ok(flat
+            .into_pyarray(py)
+            .reshape([world.obstacles().len(), 3])?)
     }
 
     /// Which pursuers of environment `env` are in the simulation (not terminated).

@@ -117,7 +117,7 @@ pub fn simulate(
             ..defaults
         };
         let traj = detached_interruptible(py, move |check| {
-            simulate_with(&states, target, params, options, check)
+            simulate_with(&states, target, params, options, &[], check)
         })?;
         PyTrajectory::new(py, traj)
     })

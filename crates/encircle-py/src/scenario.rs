@@ -1,8 +1,11 @@
 //! `Scenario`: built-in and TOML scenarios.
 
+use encircle_core::obstacles::ObstacleSpec;
 use encircle_core::scenario::{Scenario, BUILTIN};
+use encircle_core::EncircleError;
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
+use pythonize::{depythonize, pythonize};
 
 use crate::error::{detached_interruptible, guarded, PyEncircleError};
 use crate::params::PyGuidanceParams;
@@ -100,6 +103,34 @@ impl PyScenario {
         })
     }
 
+    /// The same scenario with the dynamic obstacles `obstacles`: None (none), or a dict
+    /// `{count, radius, speed, motion}` or `{list: [...]}` as the `[obstacles]` table of a
+    /// scenario file.
+    fn with_obstacles(&self, obstacles: &Bound<'_, PyAny>) -> PyResult<Self> {
+        guarded(|| {
+            let spec: Option<ObstacleSpec> = depythonize(obstacles).map_err(|e| {
+                PyEncircleError(EncircleError::invalid(
+                    "obstacles",
+                    obstacles.repr().map_or("?".into(), |r| r.to_string()),
+                    &e.to_string(),
+                ))
+            })?;
+            if let Some(spec) = &spec {
+                spec.validate().map_err(PyEncircleError)?;
+            }
+            Ok(Self(Scenario {
+                obstacles: spec,
+                ..self.0.clone()
+            }))
+        })
+    }
+
+    /// The scenario's obstacles as a dict (None without).
+    #[getter]
+    fn obstacles(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        Ok(pythonize(py, &self.0.obstacles)?.unbind())
+    }
+
     /// Initial states for `seed`, an (n, 3) array of [x, y, heading] (m, m, rad).
     #[pyo3(signature = (seed=0))]
     fn initial_states<'py>(
@@ -140,8 +171,9 @@ impl PyScenario {
                 enclose_tolerance: enclose_tolerance.unwrap_or(defaults.enclose_tolerance),
                 ..defaults
             };
+            let (states, obstacles) = s.initial_world(seed);
             let traj = detached_interruptible(py, move |check| {
-                simulate_with(&s.initial_states(seed), s.target, s.params, options, check)
+                simulate_with(&states, s.target, s.params, options, &obstacles, check)
             })?;
             PyTrajectory::new(py, traj)
         })

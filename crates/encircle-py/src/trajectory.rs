@@ -13,7 +13,8 @@ use pythonize::pythonize;
 /// sliding (steps, n) S_i [m/s]; nearest (steps, n) int64, -1 for none; range_error
 /// (steps+1, n) e_i [m]; los_angle (steps+1, n) theta_iT [rad]; bearing (steps+1, n)
 /// sigma_i = chi_i - theta_iT in [-pi, pi) [rad]; min_distance (steps+1,) [m]; times (steps+1,)
-/// [s]; target (2,) [m].
+/// [s]; target (2,) [m]; obstacles (steps+1, m, 2) centres [m] and obstacle_radius (m,) [m]
+/// of the run's m obstacles (m = 0 without).
 #[pyclass(name = "Trajectory", module = "encircle._native", frozen)]
 pub struct PyTrajectory {
     #[pyo3(get)]
@@ -36,6 +37,10 @@ pub struct PyTrajectory {
     times: Py<PyArray1<f64>>,
     #[pyo3(get)]
     target: Py<PyArray1<f64>>,
+    #[pyo3(get)]
+    obstacles: Py<PyArray3<f64>>,
+    #[pyo3(get)]
+    obstacle_radius: Py<PyArray1<f64>>,
     /// Physics step [s].
     #[pyo3(get)]
     dt: f64,
@@ -83,6 +88,12 @@ impl PyTrajectory {
             min_distance: traj.min_distance.into_pyarray(py).unbind(),
             times: times.into_pyarray(py).unbind(),
             target: vec![traj.target.x, traj.target.y].into_pyarray(py).unbind(),
+            obstacles: traj
+                .obstacles
+                .into_pyarray(py)
+                .reshape([steps + 1, traj.obstacle_radius.len(), 2])?
+                .unbind(),
+            obstacle_radius: traj.obstacle_radius.into_pyarray(py).unbind(),
             dt: traj.dt,
             radius: traj.radius,
             n,
