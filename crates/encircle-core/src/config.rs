@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::{ControlMode, ResidualBase};
 use crate::error::{require_positive, EncircleError, Result};
 use crate::guidance::{GuidanceParams, LawKind};
+use crate::obstacles::ObstacleSpec;
 use crate::reward::RewardWeights;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
@@ -234,11 +235,15 @@ pub struct EnvConfig {
     /// Whether each observation ends with the target's velocity in the pursuer's frame,
     /// divided by v (2 more entries). Default false.
     pub observe_target_velocity: bool,
+    /// Dynamic obstacles ([`crate::obstacles`]): `{count, radius [m], speed [v], motion}`
+    /// drawn at each reset or `{list = [...]}`. Default `None`: the scenario's (the built-ins
+    /// have none, but `obstacles`).
+    pub obstacles: Option<ObstacleSpec>,
 }
 
 /// Every field of [`EnvConfig`] with its unit and meaning, in declaration order, for
 /// generated documentation. The defaults come from [`EnvConfig::default`].
-pub const FIELDS: [(&str, &str, &str); 27] = [
+pub const FIELDS: [(&str, &str, &str); 28] = [
     (
         "scenario",
         "",
@@ -362,6 +367,11 @@ pub const FIELDS: [(&str, &str, &str); 27] = [
         "",
         "observations end with the target's velocity in the pursuer's frame / v (2 entries)",
     ),
+    (
+        "obstacles",
+        "",
+        "moving discs: {count, radius [m], speed [v], motion = \"line\" | \"circle\"} drawn at each reset, or {list = [{radius, x, y, vx, vy} | {radius, cx, cy, orbit_radius, angular_speed, phase}]}; None = the scenario's",
+    ),
 ];
 
 impl Default for EnvConfig {
@@ -395,6 +405,7 @@ impl Default for EnvConfig {
             target_motion: None,
             target_feedforward: false,
             observe_target_velocity: false,
+            obstacles: None,
         }
     }
 }
@@ -447,6 +458,10 @@ impl EnvConfig {
             scenario = scenario.with_target_motion("target_motion", motion.clone())?;
         }
         check_feedforward(self.target_feedforward, self.law)?;
+        if let Some(obstacles) = &self.obstacles {
+            obstacles.validate()?;
+            scenario.obstacles = Some(obstacles.clone());
+        }
         let n = scenario.num_pursuers();
         let control = match &self.control {
             ControlSpec::All(mode) => vec![*mode; n],
@@ -679,6 +694,13 @@ mod tests {
                 speed: 0.3,
                 turn_rate: 0.5,
             }),
+            obstacles: Some(ObstacleSpec::List(vec![crate::obstacles::Obstacle::Line {
+                radius: 1.0,
+                x: 0.0,
+                y: 0.0,
+                vx: 1.0,
+                vy: 0.0,
+            }])),
             ..Default::default()
         }
         .to_toml()
@@ -877,6 +899,13 @@ mod tests {
                     ..Default::default()
                 },
                 "n_pursuers",
+            ),
+            (
+                EnvConfig {
+                    obstacles: Some(ObstacleSpec::List(vec![])),
+                    ..Default::default()
+                },
+                "obstacles",
             ),
             (
                 EnvConfig {

@@ -16,6 +16,7 @@
 //! | [`guidance`] | the sliding-mode law, its no-avoidance variant and its remedies |
 //! | [`formation`] | the circular-formation law of Sepulchre, Paley & Leonard (a second baseline) |
 //! | [`safety`] | the decentralised escape-circle safety filter |
+//! | [`obstacles`] | dynamic obstacles: discs on lines or circles, their random draw |
 //! | [`scenario`] | built-in and TOML scenarios, seeded random initial conditions |
 //! | [`target_motion`] | the target's motion: constant velocity, waypoints, evasive |
 //! | [`batch`] | E environments x n pursuers stepped in parallel |
@@ -51,6 +52,7 @@ pub mod kinematics;
 pub mod limits;
 pub mod metrics;
 pub mod neighbours;
+pub mod obstacles;
 pub mod reward;
 pub mod safety;
 pub mod scenario;

@@ -2,7 +2,7 @@
 //!
 //! A snapshot holds everything that determines the batch's future: every world (positions,
 //! headings, target, the last sensing and law evaluation, the metrics accumulators, the
-//! simulated time and step count, the position of its random stream), which pursuers are in
+//! simulated time and step count, the position of its random stream, its obstacles), which pursuers are in
 //! their episode, the decisions taken, the last outputs (observations, rewards, flags,
 //! `final_obs`), the configuration (as TOML, which round-trips every float exactly) and the
 //! autoreset mode. A batch restored from it steps to the same bits as the original.
@@ -23,7 +23,9 @@ use crate::error::{EncircleError, Result};
 /// The first bytes of every snapshot.
 const MAGIC: [u8; 8] = *b"encircle";
 
-/// The format version this build writes and reads.
+/// The format version this build writes and reads. 2: worlds carry the target's motion
+/// state ([`crate::target_motion`]), their obstacles and the per-pursuer obstacle-collision
+/// flags and times ([`crate::obstacles`]).
 pub const SNAPSHOT_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
@@ -32,7 +34,7 @@ struct Header {
     version: u32,
 }
 
-/// Version 2 of the body (version 2 added the target's motion state to each world).
+/// The body of [`SNAPSHOT_VERSION`].
 #[derive(Serialize, Deserialize)]
 struct Body {
     /// [`EnvConfig::to_toml`].
