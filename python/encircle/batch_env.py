@@ -8,7 +8,8 @@ Autoreset is declared in ``metadata["autoreset_mode"]``: ``"same-step"`` (defaul
 finished environment's next episode inside the step that ended it, so ``obs`` already belongs
 to the new episode and the last observation of the old one is in ``infos["final_obs"]`` (rows
 of environments with ``infos["reset_done"]``); ``"disabled"`` leaves finished environments to
-``reset_env``. An environment is finished when none of its pursuers is still alive.
+``reset_env``. An environment is finished when none of its pursuers is still alive and no
+join of its ``schedule`` is pending (a joiner is not alive until it joins).
 
 Seeds: ``reset(seed=s)`` gives environment e the random stream (s, e), so environment e sees
 the same episodes whatever the batch size; ``reset(seed=[s_0, ..., s_{E-1}])`` gives it

@@ -102,6 +102,23 @@ decides: `"terminate"` the colliding pursuers (they leave `agents` and the simul
 left) with no actions returns five empty dicts, as PettingZoo's converted environments do;
 actions for finished agents are an `ActionError`.
 
+**Pursuers joining and leaving** (`schedule`, or the scenario's `[[schedule]]` tables; the
+`join-leave` preset; off by default). A list of events `{time = 40.0, join = 2}`,
+`{time = 60.0, leave = 1}` (drawn from the env's stream), `{time = 70.0, leave = [0, 3]}`;
+a `join` may give its entry as `range` [m], `angle` and `bearing` [rad] (else drawn: range in
+[3 r_d, 5 r_d], polar angle uniform, bearing in [0.05, pi/2]). `possible_agents` are the
+scenario's pursuers plus every joiner (joiners numbered after them, in time order). An event
+acts at the first physics step boundary at or after its time, inside the decision that spans
+it. A joiner is in `agents`, with its first observation, reward 0 and `terminated=False`, in
+the outputs of the step it joins in, and acts from the next step; before that it is not
+sensed, does not move and is not in the metrics. A leaver gets `terminated=True` and
+`infos[agent]["left"] = True` (every agent's infos carry `"left"` when there is a schedule),
+and is removed as a collided pursuer is. An episode ends only when no pursuer is alive and no
+join is pending: if every agent is gone before a join, the step goes on without actions until
+the joiners come in (with that step's outputs). `EpisodeSummary.reenclose_times` [s] gives,
+per event, the time until every active pursuer is within `enclose_tolerance` again (None if
+never).
+
 **With SuperSuit** (tested in `tests/test_supersuit.py`; SuperSuit 3.11):
 
 | `on_collision` | `to_vec_env` alone | `black_death_v3`, then `to_vec_env` | `EncircleVecEnv` |

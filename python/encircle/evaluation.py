@@ -47,6 +47,9 @@ __all__ = [
 ANALYTIC = ("sliding-mode", "no-avoidance", "circular-formation")
 # The keywords of the safety filter, which an evaluation applies to any controller.
 FILTER_FIELDS = ("safety_filter", "filter_range", "filter_margin", "filter_gain")
+# The keywords that change the world the pursuers are in, which an evaluation applies to any
+# controller, a learned one included.
+WORLD_FIELDS = ("schedule",)
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,9 @@ class EpisodeRecord:
     filter_intervention_rate: float = 0.0
     filter_mean_correction: float = 0.0
     filter_infeasible_steps: int = 0
+    # Per event of the schedule: from the event until every active pursuer is enclosed again
+    # [s], None if never; empty without a schedule.
+    reenclose_times: tuple[float | None, ...] = ()
 
 
 def run_episodes(
@@ -128,10 +134,11 @@ def run_episodes(
     defaults) with the keywords ``changes`` applied: its scenario, ``n_pursuers``, ``params``,
     ``max_time``, ``collision_radius``, ``enclose_tolerance`` and the safety filter
     (``safety_filter``, ``filter_range``, ``filter_margin``, ``filter_gain``), which wraps any
-    controller, the law or a policy. A learned controller keeps
-    the rest of the configuration it was trained with (control mode, decision interval,
-    residual scale, observation). ``progress`` is an optional callable taking the number of
-    episodes just finished. ``threads`` are the engine's worker threads, as for
+    controller, the law or a policy, and the world's perturbations (``WORLD_FIELDS``: the
+    ``schedule`` of pursuers joining and leaving), which apply to any controller too. A
+    learned controller keeps the rest of the configuration it was trained with (control mode,
+    decision interval, residual scale, observation). ``progress`` is an optional callable
+    taking the number of episodes just finished. ``threads`` are the engine's worker threads, as for
     :class:`encircle.BatchEnv` (a training run passes its ``env_threads``).
     """
     episodes = env_config("run_episodes", config, changes)
@@ -157,7 +164,7 @@ def controller_config(controller: Controller, episodes: EnvConfig) -> EnvConfig:
         "on_collision": "penalize",
         # A policy trained with light metrics is still evaluated on every metric.
         "metrics": "full",
-        **{name: getattr(episodes, name) for name in FILTER_FIELDS},
+        **{name: getattr(episodes, name) for name in FILTER_FIELDS + WORLD_FIELDS},
     }
     if controller.policy is None:
         params = episodes.params or episodes.resolved_scenario.params
@@ -224,6 +231,7 @@ def _record(name: str, seed: int, m: dict[str, Any]) -> EpisodeRecord:
         filter_intervention_rate=float(m["filter_intervention_rate"]),
         filter_mean_correction=float(m["filter_mean_correction"]),
         filter_infeasible_steps=int(m["filter_infeasible_steps"]),
+        reenclose_times=tuple(m["reenclose_times"]),
     )
 
 

@@ -55,6 +55,8 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
         self.agents: list[str] = []
         self._needs_action = [mode != "analytic" for mode in self._core.control]
+        # Pursuers join and leave: `agents` changes beyond episode ends, infos carry "left".
+        self._scheduled = self._core.has_schedule
         self._ignored = IgnoredActions(self._core.control)
         self._actions = np.zeros((1, n))
         c = self._core
@@ -100,7 +102,8 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         self._core.reset(seed)
-        self.agents = list(self.possible_agents)
+        alive = self._core.alive[0]
+        self.agents = [a for a, i in self._index.items() if alive[i]]
         # Frame the whole episode: the view reaches a little beyond the farthest start.
         states, (tx, ty) = self._core.states()[0], self._core.target(0)
         reach = float(np.hypot(states[:, 0] - tx, states[:, 1] - ty).max())
@@ -111,7 +114,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         else:
             self._renderer.reset()
         obs = self._core.obs[0].copy()
-        observations = {a: obs[i] for a, i in self._index.items()}
+        observations = {a: obs[self._index[a]] for a in self.agents}
         # The step infos' keys, at the episode's start: nothing applied, nobody near yet.
         law = self._core.law_accel[0].tolist()
         infos = {
@@ -122,8 +125,11 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
                 "collided": False,
                 "min_distance": float("inf"),
             }
-            for a, i in self._index.items()
+            for a, i in ((a, self._index[a]) for a in self.agents)
         }
+        if self._scheduled:
+            for info in infos.values():
+                info["left"] = False
         return observations, infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
@@ -165,14 +171,36 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
             raise ActionError(f"no action for {missing}: pursuers under learned control need one")
         self._ignored.check(self._actions)
         self._core.step(self._actions)
+        outputs: tuple[dict, dict, dict, dict, dict] = ({}, {}, {}, {}, {})
+        self._collect(live, outputs)
+        # Nobody left but a schedule's joiners to come: the episode goes on without actions
+        # until they join (or it ends), and they come in with this step's outputs.
+        while not self.agents and self._core.joins_pending(0):
+            self._actions.fill(0.0)
+            self._core.step(self._actions)
+            self._collect(set(), outputs)
+        if self.render_mode == "human":
+            self.render()
+        return outputs
 
+    def _collect(self, live: set[str], outputs: tuple[dict, dict, dict, dict, dict]) -> None:
+        """Adds the last core step's outputs of the agents `live` before it, and of the
+        schedule's joiners that came in with it, to `outputs`; updates `agents`."""
         # The engine wrote into its buffers without a copy; the observations are copied once
         # here, because the next step overwrites the buffer and a caller may keep them.
         obs_out, *rest = self._outputs
         obs = obs_out.copy()
         rew, term, trunc, coll, dist, accel, law, sat = (x.tolist() for x in rest)
-        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
-        for agent in self.agents:
+        alive = self._core.alive[0]
+        left = self._core.left(0) if self._scheduled else None
+        # A joiner comes in alive, or truncated at once when the episode ends with its step.
+        agents = [
+            a
+            for a, i in self._index.items()
+            if a in live or (self._scheduled and (alive[i] or trunc[i]))
+        ]
+        observations, rewards, terminations, truncations, infos = outputs
+        for agent in agents:
             i = self._index[agent]
             observations[agent] = obs[i]
             rewards[agent] = rew[i]
@@ -185,10 +213,9 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
                 "collided": coll[i],
                 "min_distance": dist[i],
             }
-        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
-        if self.render_mode == "human":
-            self.render()
-        return observations, rewards, terminations, truncations, infos
+            if left is not None:
+                infos[agent]["left"] = left[i]
+        self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
 
     def state_dict(self) -> dict[str, Any]:
         """The environment mid-episode (see "Snapshots" in the module docstring)."""
@@ -257,12 +284,17 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
             )
         states = self._core.states()[0]
         alive = np.array(self._core.active(0))
+        present = None
+        if self._scheduled:
+            n = len(alive)
+            present = (np.arange(n) < self._core.entered(0)) & ~np.array(self._core.left(0))
         return self._renderer.draw(
             states[:, :2],
             states[:, 2],
             np.array(self._core.target(0)),
             alive=alive,
             highlight=self._core.collided[0].copy(),
+            present=present,
         )
 
     def _show(self, frame: np.ndarray) -> None:

@@ -438,6 +438,12 @@ def _load(traj: TrajectoryLike) -> _Run:
         arrays[name] = np.asarray(getattr(traj, name))
         if arrays[name].shape != shape:
             raise ValueError(f"traj.{name} must have shape {shape}, got {arrays[name].shape}")
+    active = getattr(traj, "active", None)
+    if active is not None and not np.all(active):
+        # A schedule's joiners before they join and leavers after they leave are not in the
+        # scene: NaN positions are not drawn (and break their trails).
+        states = states.copy()
+        states[~np.asarray(active, dtype=bool)] = np.nan
     return _Run(states=states, radius=float(traj.radius), **arrays)
 
 
@@ -517,11 +523,16 @@ def _draw_trajectories(ax: Axes, run: _Run, colours: Sequence[Colour]) -> None:
     for i, c in enumerate(colours):
         xy = states[::stride, i, :2]
         ax.plot(xy[:, 0], xy[:, 1], color=c, lw=1.0)
-        ax.plot(*states[0, i, :2], marker="s", mfc="none", mec=c, mew=1.5, ms=7)
-        ax.plot(*states[-1, i, :2], marker="o", color=c, mec="k", mew=0.5, ms=7, zorder=4)
+        # A schedule's joiner starts when it joins, a leaver ends when it leaves (NaN outside).
+        present = np.flatnonzero(np.isfinite(states[:, i, 0]))
+        if present.size == 0:
+            continue
+        first, last = states[present[0], i, :2], states[present[-1], i, :2]
+        ax.plot(*first, marker="s", mfc="none", mec=c, mew=1.5, ms=7)
+        ax.plot(*last, marker="o", color=c, mec="k", mew=0.5, ms=7, zorder=4)
         ax.annotate(
             _label(i),
-            tuple(states[0, i, :2]),
+            tuple(first),
             xytext=(5, 5),
             textcoords="offset points",
             fontsize=8,
@@ -664,8 +675,8 @@ def _square_limits(run: _Run) -> tuple[tuple[float, float], tuple[float, float]]
     xy = run.states[:, :, :2].reshape(-1, 2)
     tx, ty = run.target
     r = run.radius
-    lo = np.minimum(xy.min(axis=0), [tx - r, ty - r])
-    hi = np.maximum(xy.max(axis=0), [tx + r, ty + r])
+    lo = np.minimum(np.nanmin(xy, axis=0), [tx - r, ty - r])
+    hi = np.maximum(np.nanmax(xy, axis=0), [tx + r, ty + r])
     centre = (lo + hi) / 2.0
     half = 0.55 * float(np.max(hi - lo))
     return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)

@@ -302,6 +302,7 @@ class Renderer:
         *,
         alive: ArrayLike | None = None,
         highlight: ArrayLike | None = None,
+        present: ArrayLike | None = None,
         out: NDArray[np.uint8] | None = None,
     ) -> NDArray[np.uint8]:
         """Draws one frame.
@@ -314,6 +315,8 @@ class Renderer:
                 or sensing ring.
             highlight: optional bool mask ``(n,)``; highlighted pursuers (e.g. collided ones) are
                 drawn red, which takes precedence over grey.
+            present: optional bool mask ``(n,)``; pursuers not present (a schedule's joiners
+                before they join, its leavers after they leave) are not drawn, nor their trail.
             out: optional C-contiguous ``(height, width, 3)`` uint8 array to draw into. This is
                 the fast path: reusing one buffer across frames avoids allocating a frame.
 
@@ -329,16 +332,27 @@ class Renderer:
         tgt = _as_float_array("target", target, (2,))
         alive_mask = _as_mask("alive", alive, n)
         highlight_mask = _as_mask("highlight", highlight, n)
+        present_mask = _as_mask("present", present, n)
         frame = self._frame_buffer(out)
         pixels = _as_void(frame).reshape(-1)
+        if present_mask is not None:
+            # Absent pursuers are NaN: no disc, tick or ring, and a gap in their trail.
+            pos = np.where(present_mask[:, None], pos, np.nan)
 
         if self._trail:
             self._draw_trail(pixels, pos, tgt)
         if n == 0:
             return frame
+        if present_mask is not None:
+            shown = present_mask
+            pos, head = pos[shown], head[shown]
+            alive_mask = None if alive_mask is None else alive_mask[shown]
+            highlight_mask = None if highlight_mask is None else highlight_mask[shown]
+        else:
+            shown = np.ones(n, dtype=bool)
 
         rows, cols = self._to_pixel(pos, tgt)
-        colours = self._palette[np.arange(n) % len(self._palette)]
+        colours = self._palette[np.flatnonzero(shown) % len(self._palette)]
         if alive_mask is not None:
             colours[~alive_mask] = self._dead
         if highlight_mask is not None:
@@ -432,8 +446,10 @@ class Renderer:
         if n == 0:
             return
         past = self._history[: self._history_len].reshape(-1, 2)
-        u, v = self._to_continuous(past, target)
         colours = self._trail_palette[np.tile(np.arange(n), self._history_len) % len(PALETTE_RGB)]
+        kept = np.isfinite(past[:, 0])
+        past, colours = past[kept], colours[kept]
+        u, v = self._to_continuous(past, target)
         # The 2x2 dot is anchored half a pixel up-left so that it is centred on the point.
         self._paint(pixels, self._floor(v - 0.5), self._floor(u - 0.5), self._dot, colours)
 

@@ -13,6 +13,13 @@ A pursuer that terminates before the rest of its environment (``on_collision="te
 done for SB3 at once; until its environment restarts, its slot shows zero observations and zero
 rewards and its actions are ignored (SuperSuit's "black death").
 
+With a ``schedule`` of pursuers joining and leaving, a leaver is done like a collided pursuer
+(terminated), and a joiner's slot is such a dead slot until it joins: zero observations and
+rewards, actions ignored, not done; from the decision it joins in, its observations and rewards
+are real and the slot's SB3 episode (its ``episode`` length counts the decisions it was in)
+ends with the pursuer's. An environment restarts only when none of its pursuers is alive and no
+join is pending.
+
 ``state_dict()`` / ``load_state_dict(d)`` snapshot the batch mid-episode with the running
 returns and lengths of the ``episode`` infos, as :class:`encircle.BatchEnv` does; ``pickle``
 and ``copy.deepcopy`` keep the episodes (the render windows are not kept).

@@ -27,6 +27,7 @@ use crate::metrics::{summarize, AgentMetrics, AgentStep, EpisodeSummary, FilterS
 use crate::neighbours::{NeighbourSearch, Positions, SearchMethod};
 use crate::safety::{filter, SafetyFilter};
 use crate::scenario::{env_rng, Scenario};
+use crate::schedule::{Pursuers, Schedule, ScheduleState};
 
 /// Configuration of a batch. Every field is checked by [`BatchSim::new`].
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +57,9 @@ pub struct BatchConfig {
     pub threads: usize,
     /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
     pub metrics: MetricsMode,
+    /// Pursuers joining and leaving mid-episode, or `None` (the default): every pursuer is
+    /// there from the start.
+    pub schedule: Option<Schedule>,
 }
 
 impl BatchConfig {
@@ -79,7 +83,15 @@ impl BatchConfig {
             search: SearchMethod::Auto,
             threads: 0,
             metrics: d.metrics,
+            schedule: None,
         }
+    }
+
+    /// Pursuers present at the start of an episode: all but the schedule's joiners.
+    pub fn initial_pursuers(&self) -> usize {
+        self.schedule
+            .as_ref()
+            .map_or(self.num_pursuers(), |s| s.initial)
     }
 
     /// Number of pursuers per environment.
@@ -108,6 +120,15 @@ impl BatchConfig {
         require_positive("enclose_tolerance", self.enclose_tolerance)?;
         if let Some(safety) = &self.safety {
             safety.validate()?;
+        }
+        if let Some(s) = &self.schedule {
+            if s.total != self.control.len() {
+                return Err(EncircleError::invalid(
+                    "schedule",
+                    s.total,
+                    &format!("pursuers in all, but control has {}", self.control.len()),
+                ));
+            }
         }
         Ok(())
     }
@@ -155,6 +176,8 @@ pub struct World {
     time: f64,
     steps: u64,
     rng: ChaCha8Rng,
+    /// Progress through the schedule of joining and leaving pursuers.
+    schedule: ScheduleState,
 }
 
 /// Per-step settings shared by all environments, copied out of the config once per call.
@@ -168,10 +191,11 @@ pub(crate) struct StepSettings<'a> {
     safety: Option<SafetyFilter>,
     cell: f64,
     metrics: MetricsMode,
+    schedule: Option<&'a Schedule>,
 }
 
 impl World {
-    fn new(n: usize, search: SearchMethod, rng: ChaCha8Rng) -> Self {
+    fn new(n: usize, search: SearchMethod, rng: ChaCha8Rng, schedule: Option<&Schedule>) -> Self {
         Self {
             target: TargetState::default(),
             x: vec![0.0; n],
@@ -196,13 +220,20 @@ impl World {
             time: 0.0,
             steps: 0,
             rng,
+            schedule: ScheduleState::new(schedule, n),
         }
     }
 
     /// A deserialised world made ready to step: checked against `n` pursuers (a corrupt
     /// snapshot is an error, never a panic later), its scratch buffers allocated and its
     /// neighbour grid rebuilt at its positions, as the last sensing left it.
-    fn restored(mut self, n: usize, search: SearchMethod, cell: f64) -> Result<Self> {
+    fn restored(
+        mut self,
+        n: usize,
+        search: SearchMethod,
+        cell: f64,
+        schedule: Option<&Schedule>,
+    ) -> Result<Self> {
         let lengths = [
             ("x", self.x.len()),
             ("y", self.y.len()),
@@ -227,6 +258,7 @@ impl World {
                 "corrupt: a nearest colliding pursuer {j} of {n} pursuers"
             )));
         }
+        self.schedule.check(schedule, n)?;
         let t = self.target;
         let finite = [t.x, t.y, t.vx, t.vy]
             .iter()
@@ -258,8 +290,9 @@ impl World {
     /// the law at the new state. The scenario must have this world's pursuer count.
     pub(crate) fn restart(&mut self, scenario: &Scenario, stepper: &Stepper<'_>) {
         let mut drawn = std::mem::take(&mut self.scratch);
-        scenario.fill_initial_states(&mut self.rng, &mut drawn);
-        self.reset(&drawn, scenario.target);
+        let initial = scenario.num_pursuers();
+        scenario.fill_initial_states(&mut self.rng, &mut drawn[..initial]);
+        self.reset(&drawn[..initial], scenario.target, stepper.set.schedule);
         self.scratch = drawn;
         self.evaluate(stepper.law, stepper.set.cell);
     }
@@ -278,7 +311,9 @@ impl World {
     }
 
     /// Starts a new episode from `states` and `target`; all pursuers active, metrics cleared.
-    fn reset(&mut self, states: &[PursuerState], target: TargetState) {
+    /// With a schedule, `states` are those present at the start: the joiners wait inactive,
+    /// and the events at time 0 act.
+    fn reset(&mut self, states: &[PursuerState], target: TargetState, schedule: Option<&Schedule>) {
         self.target = target;
         for (i, s) in states.iter().enumerate() {
             (self.x[i], self.y[i], self.heading[i]) = (s.x, s.y, wrap_angle(s.heading));
@@ -294,6 +329,15 @@ impl World {
         self.sensed = false;
         self.time = 0.0;
         self.steps = 0;
+        let pursuers = Pursuers {
+            x: &mut self.x,
+            y: &mut self.y,
+            heading: &mut self.heading,
+            active: &mut self.active,
+            metrics: &mut self.metrics,
+        };
+        self.schedule
+            .begin(schedule, &self.target, &mut self.rng, pursuers);
     }
 
     fn positions(&self) -> Positions<'_> {
@@ -450,6 +494,10 @@ impl World {
                 self.metrics[i].record_effort(accel, set.dt);
             }
         }
+        if let (Some(s), MetricsMode::Full) = (set.schedule, set.metrics) {
+            self.schedule
+                .observe_enclosure(s, t_start, &self.active, &self.metrics);
+        }
         self.target.advance(set.dt);
         self.steps += 1;
         // A product, not a running sum: the clock must not drift over long episodes.
@@ -486,6 +534,18 @@ impl World {
                     step_min[j] = step_min[j].min(d);
                 }
             });
+        }
+        if let Some(s) = set.schedule {
+            // The clock has reached the next step's start: the events due then act.
+            let pursuers = Pursuers {
+                x: &mut self.x,
+                y: &mut self.y,
+                heading: &mut self.heading,
+                active: &mut self.active,
+                metrics: &mut self.metrics,
+            };
+            self.schedule
+                .apply_due(s, self.steps, &self.target, &mut self.rng, pursuers);
         }
     }
 
@@ -591,6 +651,10 @@ impl World {
     pub fn steps(&self) -> u64 {
         self.steps
     }
+    /// Progress through the schedule of joining and leaving pursuers.
+    pub fn schedule(&self) -> &ScheduleState {
+        &self.schedule
+    }
 }
 
 /// E environments stepped together.
@@ -631,7 +695,14 @@ impl BatchSim {
         let law = config.law.build(config.params)?;
         let n = config.num_pursuers();
         let worlds = (0..config.num_envs)
-            .map(|e| World::new(n, config.search, env_rng(0, e as u64)))
+            .map(|e| {
+                World::new(
+                    n,
+                    config.search,
+                    env_rng(0, e as u64),
+                    config.schedule.as_ref(),
+                )
+            })
             .collect();
         let pool = match config.threads {
             0 => None,
@@ -704,7 +775,14 @@ impl BatchSim {
         let n = self.num_pursuers();
         worlds
             .into_iter()
-            .map(|w| w.restored(n, self.config.search, self.cell))
+            .map(|w| {
+                w.restored(
+                    n,
+                    self.config.search,
+                    self.cell,
+                    self.config.schedule.as_ref(),
+                )
+            })
             .collect()
     }
 
@@ -720,7 +798,13 @@ impl BatchSim {
         Ok(())
     }
 
-    /// Starts a new episode in environment `e` from explicit states (n of them).
+    /// Sets environment `e`'s random stream (`e` < num_envs).
+    pub(crate) fn set_rng(&mut self, e: usize, rng: ChaCha8Rng) {
+        self.worlds[e].rng = rng;
+    }
+
+    /// Starts a new episode in environment `e` from explicit states: n of them, or with a
+    /// schedule those present at the start ([`BatchConfig::initial_pursuers`]).
     pub fn reset_env(
         &mut self,
         e: usize,
@@ -728,17 +812,13 @@ impl BatchSim {
         target: TargetState,
     ) -> Result<()> {
         self.check_env(e)?;
-        require_len(
-            "states",
-            states.len(),
-            self.num_pursuers(),
-            &format!("({}, 3)", self.num_pursuers()),
-        )?;
+        let initial = self.config.initial_pursuers();
+        require_len("states", states.len(), initial, &format!("({initial}, 3)"))?;
         for (k, s) in states.iter().enumerate() {
             crate::error::require_finite(&format!("states[{k}]"), &[s.x, s.y, s.heading])?;
         }
         crate::error::require_finite("target", &[target.x, target.y, target.vx, target.vy])?;
-        self.worlds[e].reset(states, target);
+        self.worlds[e].reset(states, target, self.config.schedule.as_ref());
         Ok(())
     }
 
@@ -746,12 +826,15 @@ impl BatchSim {
     /// Allocation-free: the states are drawn straight into the environment's buffers.
     pub fn reset_env_from(&mut self, e: usize, scenario: &Scenario) -> Result<()> {
         self.check_env(e)?;
-        let n = self.num_pursuers();
+        let n = self.config.initial_pursuers();
         if scenario.num_pursuers() != n {
             return Err(EncircleError::invalid(
                 "scenario",
                 &scenario.name,
-                &format!("has {} pursuers, the batch {n}", scenario.num_pursuers()),
+                &format!(
+                    "has {} pursuers, the batch {n} at the start",
+                    scenario.num_pursuers()
+                ),
             ));
         }
         let (worlds, stepper, _) = self.split_mut();
@@ -836,6 +919,7 @@ impl BatchSim {
                 safety: self.config.safety,
                 cell: self.cell,
                 metrics: self.config.metrics,
+                schedule: self.config.schedule.as_ref(),
             },
             zeros: &self.zeros,
         };
@@ -864,14 +948,17 @@ impl BatchSim {
     }
 
     /// The episode summary of environment `e` so far.
+    /// Joiners that have not entered yet are left out.
     pub fn summary(&self, e: usize) -> EpisodeSummary {
         let w = &self.worlds[e];
-        summarize(
-            &w.metrics,
+        let mut summary = summarize(
+            &w.metrics[..w.schedule.entered()],
             w.time,
             self.config.collision_radius,
             self.config.enclose_tolerance,
-        )
+        );
+        summary.reenclose_times = w.schedule.reenclose_times().to_vec();
+        summary
     }
 }
 

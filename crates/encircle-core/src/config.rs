@@ -19,6 +19,7 @@ use crate::guidance::{GuidanceParams, LawKind};
 use crate::reward::RewardWeights;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
+use crate::schedule::{Event, Schedule};
 
 /// Most neighbours an observation can list.
 pub const MAX_NEIGHBOURS: usize = 16;
@@ -223,11 +224,15 @@ pub struct EnvConfig {
     pub filter_gain: f64,
     /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
     pub metrics: MetricsMode,
+    /// Pursuers joining and leaving mid-episode ([`crate::schedule`]): a list of events
+    /// `{time [s], join = k | leave = k | leave = [indices]}`. Default `None`: the
+    /// scenario's (none for the built-ins but `join-leave`); `[]` is none.
+    pub schedule: Option<Vec<Event>>,
 }
 
 /// Every field of [`EnvConfig`] with its unit and meaning, in declaration order, for
 /// generated documentation. The defaults come from [`EnvConfig::default`].
-pub const FIELDS: [(&str, &str, &str); 24] = [
+pub const FIELDS: [(&str, &str, &str); 25] = [
     (
         "scenario",
         "",
@@ -336,6 +341,11 @@ pub const FIELDS: [(&str, &str, &str); 24] = [
         "",
         "\"full\" (every episode metric) or \"light\" (collisions and separation only; no summary)",
     ),
+    (
+        "schedule",
+        "s",
+        "pursuers joining and leaving: a list of {time, join = k | leave = k | leave = [indices]}; None = the scenario's",
+    ),
 ];
 
 impl Default for EnvConfig {
@@ -366,6 +376,7 @@ impl Default for EnvConfig {
             filter_margin: None,
             filter_gain: SafetyFilter::default().gain,
             metrics: MetricsMode::Full,
+            schedule: None,
         }
     }
 }
@@ -385,6 +396,8 @@ pub struct Resolved {
     pub reward: RewardWeights,
     /// The safety filter with every parameter resolved, or `None` when it is off.
     pub safety: Option<SafetyFilter>,
+    /// The checked schedule of joining and leaving pursuers, or `None`.
+    pub schedule: Option<Schedule>,
 }
 
 impl Resolved {
@@ -414,7 +427,19 @@ impl EnvConfig {
             require_positive("dt", dt)?;
             scenario.dt = dt;
         }
-        let n = scenario.num_pursuers();
+        // The events are checked against the episode's length, so that comes first.
+        require_positive("max_time", self.max_time)?;
+        let schedule = Schedule::resolve(
+            self.schedule.as_ref().unwrap_or(&scenario.schedule),
+            scenario.num_pursuers(),
+            scenario.dt,
+            self.max_time,
+            scenario.params.radius,
+        )?;
+        // The joiners add to the scenario's pursuers.
+        let n = schedule
+            .as_ref()
+            .map_or(scenario.num_pursuers(), |s| s.total);
         let control = match &self.control {
             ControlSpec::All(mode) => vec![*mode; n],
             ControlSpec::Each(modes) if modes.len() == n => modes.clone(),
@@ -484,6 +509,7 @@ impl EnvConfig {
             max_steps,
             reward,
             safety: self.safety_filter.map(|_| filter),
+            schedule,
         })
     }
 
@@ -626,6 +652,7 @@ mod tests {
             dt: Some(0.01),
             filter_range: Some(50.0),
             filter_margin: Some(5.0),
+            schedule: Some(Vec::new()),
             ..Default::default()
         }
         .to_toml()

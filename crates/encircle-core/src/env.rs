@@ -310,6 +310,7 @@ struct Pass<'a> {
     /// Length of a decision [s].
     decision_time: f64,
     autoreset: bool,
+    schedule: Option<&'a crate::schedule::Schedule>,
 }
 
 impl<'a> Pass<'a> {
@@ -331,6 +332,7 @@ impl<'a> Pass<'a> {
             substeps: resolved.substeps,
             max_steps: resolved.max_steps,
             decision_time: resolved.substeps as f64 * resolved.scenario.dt,
+            schedule: resolved.schedule.as_ref(),
         }
     }
 }
@@ -339,8 +341,9 @@ impl Slot<'_> {
     /// A new episode from the world's random stream, with fresh observations.
     fn begin_episode(self, pass: &Pass<'_>) {
         self.world.restart(pass.scenario, &pass.stepper);
-        self.alive.fill(true);
-        self.out_alive.fill(true);
+        // The schedule's joiners are not in the episode until they join.
+        self.alive.copy_from_slice(self.world.active());
+        self.out_alive.copy_from_slice(self.alive);
         *self.elapsed = 0;
         *self.reset_done = true;
         write_observations(self.world, &pass.params, pass.neighbours, self.obs);
@@ -353,11 +356,12 @@ impl Slot<'_> {
         for (before, m) in self.effort_before.iter_mut().zip(self.world.metrics()) {
             *before = m.effort_l2;
         }
+        let entered = self.world.schedule().entered();
         self.world
             .decide(&pass.stepper, self.actions, pass.substeps);
         *self.reset_done = false;
         *self.elapsed += 1;
-        self.finish(pass);
+        self.finish(pass, entered);
         self.out_alive.copy_from_slice(self.alive);
         self.accel.copy_from_slice(self.world.accel());
         self.saturated.copy_from_slice(self.world.saturated());
@@ -368,15 +372,18 @@ impl Slot<'_> {
                 self.world.deactivate(i);
             }
         }
-        if pass.autoreset && !self.alive.iter().any(|&a| a) {
+        let over =
+            !self.alive.iter().any(|&a| a) && !self.world.schedule().joins_pending(pass.schedule);
+        if pass.autoreset && over {
             self.final_obs.copy_from_slice(self.obs);
             // The finished decision's rewards and flags stay; only the episode restarts.
             self.begin_episode(pass);
         }
     }
 
-    /// Rewards, collisions and episode ends of the environment's pursuers.
-    fn finish(&mut self, pass: &Pass<'_>) {
+    /// Rewards, collisions and episode ends of the environment's pursuers; `entered` were in
+    /// the scene before the decision, so the schedule's joiners from there on joined in it.
+    fn finish(&mut self, pass: &Pass<'_>, entered: usize) {
         let world = &*self.world;
         let p = &pass.params;
         let a2 = p.accel_max * p.accel_max;
@@ -391,7 +398,11 @@ impl Slot<'_> {
             if !self.alive[i] {
                 self.rewards[i] = 0.0;
                 self.terminated[i] = false;
-                self.truncated[i] = false;
+                // A joiner enters the episode with this decision's outputs (and leaves it at
+                // once if the episode truncates now).
+                let joined = i >= entered && world.active()[i];
+                self.truncated[i] = joined && truncating;
+                self.alive[i] = joined && !truncating;
                 continue;
             }
             let outcome = DecisionOutcome {
@@ -404,11 +415,14 @@ impl Slot<'_> {
                 min_distance: self.min_distance[i],
             };
             self.rewards[i] = pass.weights.reward(&outcome) as f32;
-            self.terminated[i] = match pass.on_collision {
-                CollisionPolicy::Terminate => self.collided[i],
-                CollisionPolicy::EndEpisode => any_collision,
-                CollisionPolicy::Penalize => false,
-            };
+            // A pursuer that the schedule removed in this decision is terminated too.
+            let left = !world.active()[i];
+            self.terminated[i] = left
+                || match pass.on_collision {
+                    CollisionPolicy::Terminate => self.collided[i],
+                    CollisionPolicy::EndEpisode => any_collision,
+                    CollisionPolicy::Penalize => false,
+                };
             self.truncated[i] = truncating && !self.terminated[i];
             self.alive[i] = !(self.terminated[i] || self.truncated[i]);
         }
@@ -451,6 +465,7 @@ impl EnvBatch {
             search: SearchMethod::Auto,
             threads: options.threads,
             metrics: config.metrics,
+            schedule: resolved.schedule.clone(),
         })?;
         let cells = num_envs * resolved.num_pursuers();
         Ok(Self {

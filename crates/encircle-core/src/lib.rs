@@ -17,6 +17,7 @@
 //! | [`formation`] | the circular-formation law of Sepulchre, Paley & Leonard (a second baseline) |
 //! | [`safety`] | the decentralised escape-circle safety filter |
 //! | [`scenario`] | built-in and TOML scenarios, seeded random initial conditions |
+//! | [`schedule`] | pursuers joining and leaving mid-episode |
 //! | [`batch`] | E environments x n pursuers stepped in parallel |
 //! | [`config`] | [`config::EnvConfig`], the one schema of the RL environment and its defaults |
 //! | [`control`] | control modes: law, law + residual, direct; the rule set of actions |
@@ -53,6 +54,7 @@ pub mod neighbours;
 pub mod reward;
 pub mod safety;
 pub mod scenario;
+pub mod schedule;
 pub mod trajectory;
 
 pub use error::{EncircleError, Result};

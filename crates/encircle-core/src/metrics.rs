@@ -271,13 +271,17 @@ pub struct EpisodeSummary {
     /// Pursuer-steps in which the safety filter found no acceleration meeting every
     /// constraint and took the least violation (0 when it is off).
     pub filter_infeasible_steps: u64,
+    /// Per event of the schedule of joining and leaving pursuers, in the order they act: the
+    /// time from the event until every active pursuer was enclosed again [s], `None` if not
+    /// (yet); empty without a schedule (see [`crate::schedule`]).
+    pub reenclose_times: Vec<Option<f64>>,
 }
 
 impl EpisodeSummary {
     /// The unit of each field, under its serialised name, in field order: SI, as the field
     /// docs state them; "" for counts, flags and fractions. Displays of the metrics take their
     /// units from here.
-    pub const UNITS: [(&'static str, &'static str); 21] = [
+    pub const UNITS: [(&'static str, &'static str); 22] = [
         ("duration", "s"),
         ("pursuers", ""),
         ("collision_radius", "m"),
@@ -299,6 +303,7 @@ impl EpisodeSummary {
         ("filter_intervention_rate", ""),
         ("filter_mean_correction", "m/s^2"),
         ("filter_infeasible_steps", ""),
+        ("reenclose_times", "s"),
     ];
 }
 
@@ -357,6 +362,7 @@ pub fn summarize(
             agents.iter().map(|a| a.filter_correction).sum::<f64>() / steps as f64
         },
         filter_infeasible_steps: agents.iter().map(|a| a.filter_infeasible).sum(),
+        reenclose_times: Vec::new(),
     }
 }
 

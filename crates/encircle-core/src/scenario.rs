@@ -27,6 +27,10 @@
 //! heading = -1.2
 //! ```
 //!
+//! `[[schedule]]` tables (optional) add pursuers joining and leaving mid-episode in the RL
+//! environment (see [`crate::schedule`]); `encircle run` and [`crate::trajectory`] do not use
+//! them.
+//!
 //! Instead of `[[pursuers]]`, a `[random_annulus]` table draws them from a seed:
 //! `n` (default 6), `range = [200.0, 700.0]` [m], `bearing = [0.05, 1.5707963267948966]` [rad];
 //! the polar angle is uniform on [0, 2 pi).
@@ -271,6 +275,8 @@ pub struct Scenario {
     pub dt: f64,
     /// Initial conditions.
     pub layout: Layout,
+    /// Pursuers joining and leaving mid-episode in the RL environment (empty: none).
+    pub schedule: Vec<crate::schedule::Event>,
 }
 
 #[derive(Deserialize)]
@@ -287,6 +293,8 @@ struct ScenarioFile {
     dt: Option<f64>,
     pursuers: Option<Vec<PursuerEntry>>,
     random_annulus: Option<RandomAnnulusEntry>,
+    #[serde(default)]
+    schedule: Vec<crate::schedule::Event>,
 }
 
 /// What [`Scenario::to_toml`] writes: the same keys, every one given.
@@ -302,12 +310,15 @@ struct ScenarioOut<'a> {
     pursuers: Option<Vec<PursuerEntry>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     random_annulus: Option<RandomAnnulus>,
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    schedule: &'a [crate::schedule::Event],
 }
 
 /// Names of the built-in scenarios.
-pub const BUILTIN: [&str; 5] = [
+pub const BUILTIN: [&str; 6] = [
     "paper-six",
     "paper-join",
+    "join-leave",
     "swarm-10",
     "swarm-20",
     "random-annulus",
@@ -326,6 +337,7 @@ impl Scenario {
             duration,
             dt: DEFAULT_DT,
             layout,
+            schedule: Vec::new(),
         }
     }
 
@@ -355,6 +367,15 @@ impl Scenario {
                 60.0,
                 polar(&PAPER_JOIN),
             ),
+            "join-leave" => Self {
+                schedule: join_leave_schedule(),
+                ..Self::new(
+                    "join-leave",
+                    "Four pursuers on the circle; two join from outside at 40 s, P1 leaves at 80 s",
+                    120.0,
+                    polar(&PAPER_JOIN[..4]),
+                )
+            },
             "swarm-10" => Self::new(
                 "swarm-10",
                 "Ten pursuers on a spiral of falling range",
@@ -434,6 +455,7 @@ impl Scenario {
             duration: raw.duration.unwrap_or(DEFAULT_DURATION),
             dt: raw.dt.unwrap_or(DEFAULT_DT),
             layout,
+            schedule: raw.schedule,
         };
         scenario.validate()?;
         Ok(scenario)
@@ -454,6 +476,7 @@ impl Scenario {
             dt: self.dt,
             pursuers,
             random_annulus,
+            schedule: &self.schedule,
         };
         // Serialising plain numbers and strings cannot fail.
         toml::to_string(&file).unwrap_or_default()
@@ -510,6 +533,14 @@ impl Scenario {
                 require_interval("random_annulus.bearing", a.bearing)?;
             }
         }
+        // Everything but the bound by the episode's length, which the RL configuration sets.
+        crate::schedule::Schedule::resolve(
+            &self.schedule,
+            self.num_pursuers(),
+            self.dt,
+            f64::INFINITY,
+            self.params.radius,
+        )?;
         Ok(())
     }
 
@@ -777,6 +808,29 @@ const PAPER_JOIN: [(f64, f64, f64); 6] = [
     (160.0, 1.75, 0.70),
     (500.0, 0.55, 0.70),
 ];
+
+/// `join-leave`: two pursuers join at 40 s (entries drawn from the stream), P1 leaves at 80 s.
+fn join_leave_schedule() -> Vec<crate::schedule::Event> {
+    use crate::schedule::{Event, Leave};
+    let at = |time: f64| Event {
+        time,
+        join: None,
+        leave: None,
+        range: None,
+        angle: None,
+        bearing: None,
+    };
+    vec![
+        Event {
+            join: Some(2),
+            ..at(40.0)
+        },
+        Event {
+            leave: Some(Leave::Indices(vec![0])),
+            ..at(80.0)
+        },
+    ]
+}
 
 /// n pursuers evenly spaced in polar angle, numbered clockwise (angle -2 pi k / n), with range
 /// falling linearly from 700 m (P1) to 550 m (Pn) and bearing 1.35 rad for all: the swarm

@@ -15,6 +15,7 @@ use crate::limits;
 use crate::metrics::{AgentMetrics, EpisodeSummary};
 use crate::neighbours::SearchMethod;
 use crate::scenario::{require_coordinates, MAX_COORDINATE};
+use crate::schedule::Schedule;
 
 /// Options of [`simulate`] besides the law's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,6 +75,9 @@ pub struct Trajectory {
     pub bearing: Vec<f64>,
     /// (steps + 1,): smallest pairwise distance at each sample [m].
     pub min_distance: Vec<f64>,
+    /// (steps + 1, n): whether each pursuer is in the scene at each sample (all true without
+    /// a schedule of joining and leaving pursuers).
+    pub active: Vec<bool>,
     /// Per-pursuer metrics at the end.
     pub agents: Vec<AgentMetrics>,
     /// Episode summary at the end.
@@ -129,6 +133,21 @@ pub fn simulate_with(
     target: TargetState,
     params: GuidanceParams,
     options: SimOptions,
+    between_chunks: impl FnMut(usize) -> Result<()>,
+) -> Result<Trajectory> {
+    simulate_scheduled(initial, target, params, options, None, between_chunks)
+}
+
+/// [`simulate_with`] under a schedule of joining and leaving pursuers ([`crate::schedule`]),
+/// whose draws come from `rng` (the RL env's: environment 0's stream after the initial
+/// states): `initial` holds the pursuers present at the start, and the trajectory all of
+/// them, the joiners included (parked on the target, inactive, until they join).
+pub fn simulate_scheduled(
+    initial: &[PursuerState],
+    target: TargetState,
+    params: GuidanceParams,
+    options: SimOptions,
+    schedule: Option<(Schedule, rand_chacha::ChaCha8Rng)>,
     mut between_chunks: impl FnMut(usize) -> Result<()>,
 ) -> Result<Trajectory> {
     require_positive("dt", options.dt)?;
@@ -146,7 +165,16 @@ pub fn simulate_with(
             "needs at least one pursuer, shape (n, 3)",
         ));
     }
-    limits::check_trajectory(options.steps, initial.len())?;
+    let (schedule, rng) = schedule.unzip();
+    if let Some(s) = schedule.as_ref().filter(|s| s.initial != initial.len()) {
+        return Err(EncircleError::invalid(
+            "states",
+            format!("{} pursuers", initial.len()),
+            &format!("the schedule starts with {}", s.initial),
+        ));
+    }
+    let n = schedule.as_ref().map_or(initial.len(), |s| s.total);
+    limits::check_trajectory(options.steps, n)?;
     for (k, s) in initial.iter().enumerate() {
         require_coordinates(&format!("states[{k}]"), &[s.x, s.y])?;
     }
@@ -165,15 +193,18 @@ pub fn simulate_with(
             ),
         ));
     }
-    let n = initial.len();
     let config = BatchConfig {
         dt: options.dt,
         collision_radius: options.collision_radius,
         enclose_tolerance: options.enclose_tolerance,
         search: options.search,
+        schedule,
         ..BatchConfig::analytic(1, n, params)
     };
     let mut sim = BatchSim::new(config)?;
+    if let Some(rng) = rng {
+        sim.set_rng(0, rng);
+    }
     sim.reset_env(0, initial, target)?;
     let steps = options.steps;
     let mut traj = Trajectory {
@@ -190,6 +221,7 @@ pub fn simulate_with(
         los_angle: Vec::with_capacity((steps + 1) * n),
         bearing: Vec::with_capacity((steps + 1) * n),
         min_distance: Vec::with_capacity(steps + 1),
+        active: Vec::with_capacity((steps + 1) * n),
         agents: Vec::new(),
         summary: sim.summary(0),
     };
@@ -205,6 +237,7 @@ pub fn simulate_with(
             traj.los_angle.push(rel.los);
             traj.bearing.push(rel.bearing);
         }
+        traj.active.extend_from_slice(world.active());
         traj.min_distance.push(sim.min_pair_distance(0, cell));
     };
     record_sample(&mut sim, &mut traj);

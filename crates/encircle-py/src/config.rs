@@ -394,6 +394,12 @@ impl PyEnvConfig {
     fn metrics(&self) -> &'static str {
         self.0.metrics.name()
     }
+    /// Events {time [s], join | leave, ...} of pursuers joining and leaving; None: the
+    /// scenario's.
+    #[getter]
+    fn schedule<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(pythonize(py, &self.0.schedule)?)
+    }
 
     fn __reduce__(slf: &Bound<'_, Self>) -> PyResult<(Py<PyAny>, (String,))> {
         let from_toml = slf.get_type().getattr("from_toml")?.unbind();

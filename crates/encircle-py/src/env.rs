@@ -394,6 +394,49 @@ impl PyEnvBatch {
             .to_vec())
     }
 
+    /// Whether pursuers join or leave mid-episode (the configuration has a schedule).
+    #[getter]
+    fn has_schedule(&self) -> PyResult<bool> {
+        let engine = self.engine()?;
+        Ok(engine.inner.resolved().schedule.is_some())
+    }
+
+    /// Which pursuers of environment `env` a `leave` event of the schedule removed in this
+    /// episode (all false without a schedule).
+    fn left(&self, env: usize) -> PyResult<Vec<bool>> {
+        let engine = self.engine()?;
+        let n = engine.inner.num_pursuers();
+        let world = engine.inner.sim().world(env_index(&engine.inner, env)?);
+        let left = world.schedule().left();
+        Ok(if left.is_empty() {
+            vec![false; n]
+        } else {
+            left.to_vec()
+        })
+    }
+
+    /// How many pursuers of environment `env` have entered the scene: the first this many
+    /// (n without a schedule; the schedule's joiners follow the scenario's pursuers).
+    fn entered(&self, env: usize) -> PyResult<usize> {
+        let engine = self.engine()?;
+        Ok(engine
+            .inner
+            .sim()
+            .world(env_index(&engine.inner, env)?)
+            .schedule()
+            .entered())
+    }
+
+    /// Whether a `join` event of the schedule has yet to act in environment `env` (the
+    /// episode goes on until then even with no pursuer alive).
+    fn joins_pending(&self, env: usize) -> PyResult<bool> {
+        let engine = self.engine()?;
+        let world = engine.inner.sim().world(env_index(&engine.inner, env)?);
+        Ok(world
+            .schedule()
+            .joins_pending(engine.inner.resolved().schedule.as_ref()))
+    }
+
     /// Episode metrics of environment `env` so far, as a dict (SI units; an unreached
     /// minimum distance is inf, absent times are None).
     fn summary<'py>(&self, py: Python<'py>, env: usize) -> PyResult<Bound<'py, PyAny>> {
@@ -403,7 +446,8 @@ impl PyEnvBatch {
     }
 
     /// Episode metrics of every environment so far, columnar: a dict of (num_envs,) numpy
-    /// arrays, one per metric of `summary` (absent times are NaN).
+    /// arrays, one per metric of `summary` (absent times are NaN; `reenclose_times` is
+    /// (num_envs, events)).
     fn summaries<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let engine = self.engine()?;
         let rows = (0..engine.inner.num_envs())
@@ -423,10 +467,17 @@ impl PyEnvBatch {
                     .iter()
                     .map(|row| {
                         let v = row.get_item(&key)?;
-                        Ok(if v.is_none() {
-                            nan.clone().into_any()
-                        } else {
-                            v
+                        let absent_nan = |v: Bound<'py, PyAny>| {
+                            if v.is_none() {
+                                nan.clone().into_any()
+                            } else {
+                                v
+                            }
+                        };
+                        Ok(match v.cast::<PyList>() {
+                            // Per-event times: a row of floats, NaN where absent.
+                            Ok(list) => PyList::new(py, list.iter().map(absent_nan))?.into_any(),
+                            Err(_) => absent_nan(v),
                         })
                     })
                     .collect::<PyResult<Vec<_>>>()?;

@@ -128,7 +128,8 @@ impl PyScenario {
         collision_radius: Option<f64>,
         enclose_tolerance: Option<f64>,
     ) -> PyResult<PyTrajectory> {
-        use encircle_core::trajectory::{simulate_with, steps_for, SimOptions};
+        use encircle_core::schedule::Schedule;
+        use encircle_core::trajectory::{simulate_scheduled, steps_for, SimOptions};
         guarded(|| {
             let s = self.0.clone();
             let dt = dt.unwrap_or(s.dt);
@@ -140,8 +141,23 @@ impl PyScenario {
                 enclose_tolerance: enclose_tolerance.unwrap_or(defaults.enclose_tolerance),
                 ..defaults
             };
+            // The scenario's schedule acts within the run's duration.
+            let schedule = Schedule::resolve(
+                &s.schedule,
+                s.num_pursuers(),
+                dt,
+                duration.unwrap_or(s.duration),
+                s.params.radius,
+            )
+            .map_err(PyEncircleError)?;
             let traj = detached_interruptible(py, move |check| {
-                simulate_with(&s.initial_states(seed), s.target, s.params, options, check)
+                // As the RL env's environment 0 after `reset(seed)`: the initial states, then
+                // the joiners, from one stream.
+                let mut rng = encircle_core::scenario::env_rng(seed, 0);
+                let mut initial = vec![Default::default(); s.num_pursuers()];
+                s.fill_initial_states(&mut rng, &mut initial);
+                let schedule = schedule.map(|sch| (sch, rng));
+                simulate_scheduled(&initial, s.target, s.params, options, schedule, check)
             })?;
             PyTrajectory::new(py, traj)
         })

@@ -12,8 +12,9 @@ use pythonize::pythonize;
 /// states (steps+1, n, 3) [m, m, rad]; accel (steps, n) [m/s^2] applied in each step;
 /// sliding (steps, n) S_i [m/s]; nearest (steps, n) int64, -1 for none; range_error
 /// (steps+1, n) e_i [m]; los_angle (steps+1, n) theta_iT [rad]; bearing (steps+1, n)
-/// sigma_i = chi_i - theta_iT in [-pi, pi) [rad]; min_distance (steps+1,) [m]; times (steps+1,)
-/// [s]; target (2,) [m].
+/// sigma_i = chi_i - theta_iT in [-pi, pi) [rad]; min_distance (steps+1,) [m]; active
+/// (steps+1, n) bool, whether each pursuer is in the scene (a scenario's `[[schedule]]` brings
+/// joiners in and takes leavers out); times (steps+1,) [s]; target (2,) [m].
 #[pyclass(name = "Trajectory", module = "encircle._native", frozen)]
 pub struct PyTrajectory {
     #[pyo3(get)]
@@ -32,6 +33,8 @@ pub struct PyTrajectory {
     bearing: Py<PyArray2<f64>>,
     #[pyo3(get)]
     min_distance: Py<PyArray1<f64>>,
+    #[pyo3(get)]
+    active: Py<PyArray2<bool>>,
     #[pyo3(get)]
     times: Py<PyArray1<f64>>,
     #[pyo3(get)]
@@ -81,6 +84,11 @@ impl PyTrajectory {
                 .reshape([steps + 1, n])?
                 .unbind(),
             min_distance: traj.min_distance.into_pyarray(py).unbind(),
+            active: traj
+                .active
+                .into_pyarray(py)
+                .reshape([steps + 1, n])?
+                .unbind(),
             times: times.into_pyarray(py).unbind(),
             target: vec![traj.target.x, traj.target.y].into_pyarray(py).unbind(),
             dt: traj.dt,

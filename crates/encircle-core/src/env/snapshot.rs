@@ -2,7 +2,8 @@
 //!
 //! A snapshot holds everything that determines the batch's future: every world (positions,
 //! headings, target, the last sensing and law evaluation, the metrics accumulators, the
-//! simulated time and step count, the position of its random stream), which pursuers are in
+//! simulated time and step count, the position of its random stream, its progress through the
+//! schedule of joining and leaving pursuers), which pursuers are in
 //! their episode, the decisions taken, the last outputs (observations, rewards, flags,
 //! `final_obs`), the configuration (as TOML, which round-trips every float exactly) and the
 //! autoreset mode. A batch restored from it steps to the same bits as the original.
@@ -23,8 +24,9 @@ use crate::error::{EncircleError, Result};
 /// The first bytes of every snapshot.
 const MAGIC: [u8; 8] = *b"encircle";
 
-/// The format version this build writes and reads.
-pub const SNAPSHOT_VERSION: u32 = 1;
+/// The format version this build writes and reads. 2: worlds keep their progress through the
+/// schedule of joining and leaving pursuers.
+pub const SNAPSHOT_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -32,7 +34,7 @@ struct Header {
     version: u32,
 }
 
-/// Version 1 of the body.
+/// Version 2 of the body.
 #[derive(Serialize, Deserialize)]
 struct Body {
     /// [`EnvConfig::to_toml`].
@@ -285,8 +287,8 @@ mod tests {
         };
         assert!(message(&mut env, &mut out, b"pickle").contains("not an encircle env snapshot"));
         let mut future = bytes.clone();
-        future[MAGIC.len()] = 2;
-        assert!(message(&mut env, &mut out, &future).contains("format version 2"));
+        future[MAGIC.len()] = 3;
+        assert!(message(&mut env, &mut out, &future).contains("format version 3"));
         // Every truncation and every flipped byte is an error or a valid state, never a panic.
         for cut in 0..bytes.len() {
             assert!(env.restore(&bytes[..cut], &mut out.view()).is_err());
