@@ -218,13 +218,14 @@ fn reenclose_times_measure_each_event() {
         env.step(None, &mut out.view()).unwrap();
     }
     assert_eq!(env.summary(0).unwrap().reenclose_times, [Some(0.0), None]);
-    for _ in 8..240 {
+    // 59 s of the 60 s episode (the 240th decision would truncate and restart it).
+    for _ in 8..236 {
         env.step(None, &mut out.view()).unwrap();
     }
     let times = env.summary(0).unwrap().reenclose_times;
     let rejoin = times[1].unwrap();
     // 300 m to close at 40 m/s at the least.
-    assert!(rejoin > 300.0 / 40.0 && rejoin < 58.0, "{times:?}");
+    assert!(rejoin > 300.0 / 40.0 && rejoin < 57.0, "{times:?}");
     assert_eq!(times[0], Some(0.0));
 }
 
