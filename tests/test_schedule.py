@@ -4,6 +4,7 @@ evaluation of a learned controller, `Scenario.run` and the renderer."""
 
 from __future__ import annotations
 
+import json
 import pickle
 from pathlib import Path
 
@@ -28,7 +29,7 @@ KW = {"scenario": "join-leave", "max_time": 5.0, "schedule": SCHEDULE}
 
 
 def test_parallel_api_test_on_a_join_leave_env():
-    for control in ("analytic", "residual"):
+    for control in ("residual", "direct"):
         parallel_api_test(encircle_v1.parallel_env(control=control, **KW), num_cycles=30)
 
 
@@ -47,7 +48,7 @@ def test_agents_appear_and_leave_as_scheduled():
     assert env.agents == [f"pursuer_{i}" for i in range(6)]
     assert rew["pursuer_4"] == 0.0 and not term["pursuer_4"]
     assert np.abs(obs["pursuer_5"]).sum() > 0
-    for _ in range(3):
+    for _ in range(4):
         obs, rew, term, _, infos = env.step({})
     # Decision 8 ends at 2 s: one drawn pursuer left, terminated with infos "left".
     gone = [a for a in term if term[a]]
@@ -196,9 +197,8 @@ def test_reenclose_times_reach_the_evaluation_records_of_a_learned_controller():
     # The four start enclosed; after the leave the three are enclosed again.
     assert all(r.reenclose_times[0] is not None for r in records)
     assert plain[0].reenclose_times == () and records != plain
-    assert evaluation.records_to_json(records)[0]["reenclose_times"] == list(
-        records[0].reenclose_times
-    )
+    row = json.loads(json.dumps(evaluation.records_to_json(records)[0]))
+    assert row["reenclose_times"] == list(records[0].reenclose_times)
 
 
 def test_scenario_run_and_the_renderer_show_joiners_and_leavers():
