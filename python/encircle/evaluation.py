@@ -51,8 +51,9 @@ __all__ = [
 ANALYTIC = ("sliding-mode", "no-avoidance", "circular-formation")
 # The keywords of the safety filter, which an evaluation applies to any controller.
 FILTER_FIELDS = ("safety_filter", "filter_range", "filter_margin", "filter_gain")
-# The keywords of the world's perturbations, which an evaluation applies to any controller.
-WORLD_FIELDS = ("obstacles",)
+# The keywords that change the world the pursuers are in, which an evaluation applies to any
+# controller, a learned one included.
+WORLD_FIELDS = ("obstacles", "schedule")
 
 
 @dataclass(frozen=True)
@@ -117,6 +118,9 @@ class EpisodeRecord:
     filter_mean_correction: float = 0.0
     filter_infeasible_steps: int = 0
     obstacle_collisions: int = 0
+    # Per event of the schedule: from the event until every active pursuer is enclosed again
+    # [s], None if never; empty without a schedule.
+    reenclose_times: tuple[float | None, ...] = ()
 
 
 def run_episodes(
@@ -136,10 +140,11 @@ def run_episodes(
     ``max_time``, ``collision_radius``, ``enclose_tolerance``, the safety filter
     (``safety_filter``, ``filter_range``, ``filter_margin``, ``filter_gain``), which wraps any
     controller, the law or a policy, and the world's perturbations (``WORLD_FIELDS``:
-    ``obstacles``). A learned controller keeps
-    the rest of the configuration it was trained with (control mode, decision interval,
-    residual scale, observation). ``progress`` is an optional callable taking the number of
-    episodes just finished. ``threads`` are the engine's worker threads, as for
+    ``obstacles``, the ``schedule`` of pursuers joining and leaving), which apply to any
+    controller too. A learned controller keeps the rest of the configuration it was trained
+    with (control mode, decision interval, residual scale, observation). ``progress`` is an
+    optional callable taking the number of episodes just finished. ``threads`` are the
+    engine's worker threads, as for
     :class:`encircle.BatchEnv` (a training run passes its ``env_threads``).
     """
     episodes = env_config("run_episodes", config, changes)
@@ -165,8 +170,7 @@ def controller_config(controller: Controller, episodes: EnvConfig) -> EnvConfig:
         "on_collision": "penalize",
         # A policy trained with light metrics is still evaluated on every metric.
         "metrics": "full",
-        **{name: getattr(episodes, name) for name in FILTER_FIELDS},
-        **{name: getattr(episodes, name) for name in WORLD_FIELDS},
+        **{name: getattr(episodes, name) for name in FILTER_FIELDS + WORLD_FIELDS},
     }
     if controller.policy is None:
         params = episodes.params or episodes.resolved_scenario.params
@@ -234,6 +238,7 @@ def _record(name: str, seed: int, m: dict[str, Any]) -> EpisodeRecord:
         filter_mean_correction=float(m["filter_mean_correction"]),
         filter_infeasible_steps=int(m["filter_infeasible_steps"]),
         obstacle_collisions=int(m["obstacle_collisions"]),
+        reenclose_times=tuple(m["reenclose_times"]),
     )
 
 

@@ -30,6 +30,7 @@ use crate::neighbours::{NeighbourSearch, Positions, SearchMethod};
 use crate::obstacles::{DiscState, Obstacle, MAX_OBSTACLES};
 use crate::safety::{filter, SafetyFilter};
 use crate::scenario::{env_rng, Scenario};
+use crate::schedule::{self, Schedule, ScheduleState};
 use crate::target_motion::{self, MotionState, Pursuers, TargetMotion};
 
 /// Configuration of a batch. Every field is checked by [`BatchSim::new`].
@@ -67,6 +68,9 @@ pub struct BatchConfig {
     /// Whether the law knows the target's velocity (the target feed-forward of
     /// [`crate::guidance`]). Default false: the paper's law.
     pub target_feedforward: bool,
+    /// Pursuers joining and leaving mid-episode, or `None` (the default): every pursuer is
+    /// there from the start.
+    pub schedule: Option<Schedule>,
 }
 
 impl BatchConfig {
@@ -92,7 +96,15 @@ impl BatchConfig {
             metrics: d.metrics,
             target_motion: None,
             target_feedforward: d.target_feedforward,
+            schedule: None,
         }
+    }
+
+    /// Pursuers present at the start of an episode: all but the schedule's joiners.
+    pub fn initial_pursuers(&self) -> usize {
+        self.schedule
+            .as_ref()
+            .map_or(self.num_pursuers(), |s| s.initial)
     }
 
     /// Number of pursuers per environment.
@@ -126,6 +138,15 @@ impl BatchConfig {
             motion.validate()?;
         }
         crate::config::check_feedforward(self.target_feedforward, self.law)?;
+        if let Some(s) = &self.schedule {
+            if s.total != self.control.len() {
+                return Err(EncircleError::invalid(
+                    "schedule",
+                    s.total,
+                    &format!("pursuers in all, but control has {}", self.control.len()),
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -185,6 +206,8 @@ pub struct World {
     time: f64,
     steps: u64,
     rng: ChaCha8Rng,
+    /// Progress through the schedule of joining and leaving pursuers.
+    schedule: ScheduleState,
 }
 
 /// Per-step settings shared by all environments, copied out of the config once per call.
@@ -200,10 +223,11 @@ pub(crate) struct StepSettings<'a> {
     metrics: MetricsMode,
     target_motion: Option<&'a TargetMotion>,
     target_feedforward: bool,
+    schedule: Option<&'a Schedule>,
 }
 
 impl World {
-    fn new(n: usize, search: SearchMethod, rng: ChaCha8Rng) -> Self {
+    fn new(n: usize, search: SearchMethod, rng: ChaCha8Rng, schedule: Option<&Schedule>) -> Self {
         Self {
             target: TargetState::default(),
             motion: MotionState::default(),
@@ -233,13 +257,20 @@ impl World {
             time: 0.0,
             steps: 0,
             rng,
+            schedule: ScheduleState::new(schedule, n),
         }
     }
 
     /// A deserialised world made ready to step: checked against `n` pursuers (a corrupt
     /// snapshot is an error, never a panic later), its scratch buffers allocated and its
     /// neighbour grid rebuilt at its positions, as the last sensing left it.
-    fn restored(mut self, n: usize, search: SearchMethod, cell: f64) -> Result<Self> {
+    fn restored(
+        mut self,
+        n: usize,
+        search: SearchMethod,
+        cell: f64,
+        schedule: Option<&Schedule>,
+    ) -> Result<Self> {
         let lengths = [
             ("x", self.x.len()),
             ("y", self.y.len()),
@@ -265,6 +296,7 @@ impl World {
                 "corrupt: a nearest colliding pursuer {j} of {n} pursuers"
             )));
         }
+        self.schedule.check(schedule, n)?;
         let (t, m) = (self.target, self.motion);
         let finite = [t.x, t.y, t.vx, t.vy, m.origin_x, m.origin_y, m.heading]
             .iter()
@@ -311,13 +343,15 @@ impl World {
     /// the law at the new state. The scenario must have this world's pursuer count.
     pub(crate) fn restart(&mut self, scenario: &Scenario, stepper: &Stepper<'_>) {
         let mut drawn = std::mem::take(&mut self.scratch);
-        scenario.fill_initial_states(&mut self.rng, &mut drawn);
+        let initial = scenario.num_pursuers();
+        scenario.fill_initial_states(&mut self.rng, &mut drawn[..initial]);
         scenario.fill_obstacles(&mut self.rng, &mut self.obstacles);
         self.reset(
-            &drawn,
+            &drawn[..initial],
             scenario.target,
             stepper.set.target_motion,
             stepper.law.params(),
+            stepper.set.schedule,
         );
         self.scratch = drawn;
         self.evaluate(stepper.law, stepper.set);
@@ -337,13 +371,16 @@ impl World {
     }
 
     /// Starts a new episode from `states` and `target`, the target moving by `motion`; all
-    /// pursuers active, metrics cleared, the obstacles back at their t = 0 positions.
+    /// pursuers active, metrics cleared, the obstacles back at their t = 0 positions. With a
+    /// schedule, `states` are those present at the start: the joiners wait inactive, and the
+    /// events at time 0 act.
     fn reset(
         &mut self,
         states: &[PursuerState],
         target: TargetState,
         motion: Option<&TargetMotion>,
         p: &GuidanceParams,
+        schedule: Option<&Schedule>,
     ) {
         self.step_obstacle_hit.fill(false);
         self.target = target;
@@ -351,12 +388,6 @@ impl World {
             (self.x[i], self.y[i], self.heading[i]) = (s.x, s.y, wrap_angle(s.heading));
         }
         self.active.fill(true);
-        let pursuers = Pursuers {
-            x: &self.x,
-            y: &self.y,
-            active: &self.active,
-        };
-        self.motion = target_motion::start(motion, &mut self.target, p.speed, pursuers);
         self.accel.fill(0.0);
         self.saturated.fill(false);
         self.law_accel.fill(0.0);
@@ -367,6 +398,22 @@ impl World {
         self.sensed = false;
         self.time = 0.0;
         self.steps = 0;
+        let pursuers = schedule::Pursuers {
+            x: &mut self.x,
+            y: &mut self.y,
+            heading: &mut self.heading,
+            active: &mut self.active,
+            metrics: &mut self.metrics,
+        };
+        self.schedule
+            .begin(schedule, &self.target, &mut self.rng, pursuers);
+        // After the schedule: an evasive target flees the pursuers present at the start.
+        let pursuers = Pursuers {
+            x: &self.x,
+            y: &self.y,
+            active: &self.active,
+        };
+        self.motion = target_motion::start(motion, &mut self.target, p.speed, pursuers);
     }
 
     fn positions(&self) -> Positions<'_> {
@@ -539,6 +586,10 @@ impl World {
                 self.metrics[i].record_effort(accel, set.dt);
             }
         }
+        if let (Some(s), MetricsMode::Full) = (set.schedule, set.metrics) {
+            self.schedule
+                .observe_enclosure(s, t_start, &self.active, &self.metrics);
+        }
         self.steps += 1;
         // A product, not a running sum: the clock must not drift over long episodes.
         self.time = self.steps as f64 * set.dt;
@@ -595,6 +646,18 @@ impl World {
                     step_min[j] = step_min[j].min(d);
                 }
             });
+        }
+        if let Some(s) = set.schedule {
+            // The clock has reached the next step's start: the events due then act.
+            let pursuers = schedule::Pursuers {
+                x: &mut self.x,
+                y: &mut self.y,
+                heading: &mut self.heading,
+                active: &mut self.active,
+                metrics: &mut self.metrics,
+            };
+            self.schedule
+                .apply_due(s, self.steps, &self.target, &mut self.rng, pursuers);
         }
     }
 
@@ -736,6 +799,10 @@ impl World {
     pub fn steps(&self) -> u64 {
         self.steps
     }
+    /// Progress through the schedule of joining and leaving pursuers.
+    pub fn schedule(&self) -> &ScheduleState {
+        &self.schedule
+    }
 }
 
 /// E environments stepped together.
@@ -776,7 +843,14 @@ impl BatchSim {
         let law = config.law.build(config.params)?;
         let n = config.num_pursuers();
         let worlds = (0..config.num_envs)
-            .map(|e| World::new(n, config.search, env_rng(0, e as u64)))
+            .map(|e| {
+                World::new(
+                    n,
+                    config.search,
+                    env_rng(0, e as u64),
+                    config.schedule.as_ref(),
+                )
+            })
             .collect();
         let pool = match config.threads {
             0 => None,
@@ -849,7 +923,14 @@ impl BatchSim {
         let n = self.num_pursuers();
         worlds
             .into_iter()
-            .map(|w| w.restored(n, self.config.search, self.cell))
+            .map(|w| {
+                w.restored(
+                    n,
+                    self.config.search,
+                    self.cell,
+                    self.config.schedule.as_ref(),
+                )
+            })
             .collect()
     }
 
@@ -865,7 +946,13 @@ impl BatchSim {
         Ok(())
     }
 
-    /// Starts a new episode in environment `e` from explicit states (n of them).
+    /// Sets environment `e`'s random stream (`e` < num_envs).
+    pub(crate) fn set_rng(&mut self, e: usize, rng: ChaCha8Rng) {
+        self.worlds[e].rng = rng;
+    }
+
+    /// Starts a new episode in environment `e` from explicit states: n of them, or with a
+    /// schedule those present at the start ([`BatchConfig::initial_pursuers`]).
     pub fn reset_env(
         &mut self,
         e: usize,
@@ -873,18 +960,15 @@ impl BatchSim {
         target: TargetState,
     ) -> Result<()> {
         self.check_env(e)?;
-        require_len(
-            "states",
-            states.len(),
-            self.num_pursuers(),
-            &format!("({}, 3)", self.num_pursuers()),
-        )?;
+        let initial = self.config.initial_pursuers();
+        require_len("states", states.len(), initial, &format!("({initial}, 3)"))?;
         for (k, s) in states.iter().enumerate() {
             crate::error::require_finite(&format!("states[{k}]"), &[s.x, s.y, s.heading])?;
         }
         crate::error::require_finite("target", &[target.x, target.y, target.vx, target.vy])?;
         let (motion, p) = (self.config.target_motion.as_ref(), &self.config.params);
-        self.worlds[e].reset(states, target, motion, p);
+        let schedule = self.config.schedule.as_ref();
+        self.worlds[e].reset(states, target, motion, p, schedule);
         Ok(())
     }
 
@@ -914,12 +998,15 @@ impl BatchSim {
     /// Allocation-free: the states are drawn straight into the environment's buffers.
     pub fn reset_env_from(&mut self, e: usize, scenario: &Scenario) -> Result<()> {
         self.check_env(e)?;
-        let n = self.num_pursuers();
+        let n = self.config.initial_pursuers();
         if scenario.num_pursuers() != n {
             return Err(EncircleError::invalid(
                 "scenario",
                 &scenario.name,
-                &format!("has {} pursuers, the batch {n}", scenario.num_pursuers()),
+                &format!(
+                    "has {} pursuers, the batch {n} at the start",
+                    scenario.num_pursuers()
+                ),
             ));
         }
         let (worlds, stepper, _) = self.split_mut();
@@ -1006,6 +1093,7 @@ impl BatchSim {
                 metrics: self.config.metrics,
                 target_motion: self.config.target_motion.as_ref(),
                 target_feedforward: self.config.target_feedforward,
+                schedule: self.config.schedule.as_ref(),
             },
             zeros: &self.zeros,
         };
@@ -1034,14 +1122,17 @@ impl BatchSim {
     }
 
     /// The episode summary of environment `e` so far.
+    /// Joiners that have not entered yet are left out.
     pub fn summary(&self, e: usize) -> EpisodeSummary {
         let w = &self.worlds[e];
-        summarize(
-            &w.metrics,
+        let mut summary = summarize(
+            &w.metrics[..w.schedule.entered()],
             w.time,
             self.config.collision_radius,
             self.config.enclose_tolerance,
-        )
+        );
+        summary.reenclose_times = w.schedule.reenclose_times().to_vec();
+        summary
     }
 }
 

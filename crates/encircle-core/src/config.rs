@@ -20,6 +20,7 @@ use crate::obstacles::ObstacleSpec;
 use crate::reward::RewardWeights;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
+use crate::schedule::{Event, Schedule};
 use crate::target_motion::TargetMotion;
 
 /// Most neighbours an observation can list.
@@ -239,11 +240,15 @@ pub struct EnvConfig {
     /// drawn at each reset or `{list = [...]}`. Default `None`: the scenario's (the built-ins
     /// have none, but `obstacles`).
     pub obstacles: Option<ObstacleSpec>,
+    /// Pursuers joining and leaving mid-episode ([`crate::schedule`]): a list of events
+    /// `{time [s], join = k | leave = k | leave = [indices]}`. Default `None`: the
+    /// scenario's (none for the built-ins but `join-leave`); `[]` is none.
+    pub schedule: Option<Vec<Event>>,
 }
 
 /// Every field of [`EnvConfig`] with its unit and meaning, in declaration order, for
 /// generated documentation. The defaults come from [`EnvConfig::default`].
-pub const FIELDS: [(&str, &str, &str); 28] = [
+pub const FIELDS: [(&str, &str, &str); 29] = [
     (
         "scenario",
         "",
@@ -372,6 +377,11 @@ pub const FIELDS: [(&str, &str, &str); 28] = [
         "",
         "moving discs: {count, radius [m], speed [v], motion = \"line\" | \"circle\"} drawn at each reset, or {list = [{radius, x, y, vx, vy} | {radius, cx, cy, orbit_radius, angular_speed, phase}]}; None = the scenario's",
     ),
+    (
+        "schedule",
+        "s",
+        "pursuers joining and leaving: a list of {time, join = k | leave = k | leave = [indices]}; None = the scenario's",
+    ),
 ];
 
 impl Default for EnvConfig {
@@ -406,6 +416,7 @@ impl Default for EnvConfig {
             target_feedforward: false,
             observe_target_velocity: false,
             obstacles: None,
+            schedule: None,
         }
     }
 }
@@ -425,6 +436,8 @@ pub struct Resolved {
     pub reward: RewardWeights,
     /// The safety filter with every parameter resolved, or `None` when it is off.
     pub safety: Option<SafetyFilter>,
+    /// The checked schedule of joining and leaving pursuers, or `None`.
+    pub schedule: Option<Schedule>,
 }
 
 impl Resolved {
@@ -462,7 +475,19 @@ impl EnvConfig {
             obstacles.validate()?;
             scenario.obstacles = Some(obstacles.clone());
         }
-        let n = scenario.num_pursuers();
+        // The events are checked against the episode's length, so that comes first.
+        require_positive("max_time", self.max_time)?;
+        let schedule = Schedule::resolve(
+            self.schedule.as_ref().unwrap_or(&scenario.schedule),
+            scenario.num_pursuers(),
+            scenario.dt,
+            self.max_time,
+            scenario.params.radius,
+        )?;
+        // The joiners add to the scenario's pursuers.
+        let n = schedule
+            .as_ref()
+            .map_or(scenario.num_pursuers(), |s| s.total);
         let control = match &self.control {
             ControlSpec::All(mode) => vec![*mode; n],
             ControlSpec::Each(modes) if modes.len() == n => modes.clone(),
@@ -532,6 +557,7 @@ impl EnvConfig {
             max_steps,
             reward,
             safety: self.safety_filter.map(|_| filter),
+            schedule,
         })
     }
 
@@ -701,6 +727,7 @@ mod tests {
                 vx: 1.0,
                 vy: 0.0,
             }])),
+            schedule: Some(Vec::new()),
             ..Default::default()
         }
         .to_toml()

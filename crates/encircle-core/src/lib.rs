@@ -19,6 +19,7 @@
 //! | [`obstacles`] | dynamic obstacles: discs on lines or circles, their random draw |
 //! | [`scenario`] | built-in and TOML scenarios, seeded random initial conditions |
 //! | [`target_motion`] | the target's motion: constant velocity, waypoints, evasive |
+//! | [`schedule`] | pursuers joining and leaving mid-episode |
 //! | [`batch`] | E environments x n pursuers stepped in parallel |
 //! | [`config`] | [`config::EnvConfig`], the one schema of the RL environment and its defaults |
 //! | [`control`] | control modes: law, law + residual, direct; the rule set of actions |
@@ -56,6 +57,7 @@ pub mod obstacles;
 pub mod reward;
 pub mod safety;
 pub mod scenario;
+pub mod schedule;
 pub mod target_motion;
 pub mod trajectory;
 

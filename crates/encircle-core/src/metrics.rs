@@ -309,13 +309,17 @@ pub struct EpisodeSummary {
     /// RMS of e_i over time and pursuers from each pursuer's arrival on the circle (see the
     /// module docs) [m]; None if no pursuer arrived.
     pub tracking_error: Option<f64>,
+    /// Per event of the schedule of joining and leaving pursuers, in the order they act: the
+    /// time from the event until every active pursuer was enclosed again [s], `None` if not
+    /// (yet); empty without a schedule (see [`crate::schedule`]).
+    pub reenclose_times: Vec<Option<f64>>,
 }
 
 impl EpisodeSummary {
     /// The unit of each field, under its serialised name, in field order: SI, as the field
     /// docs state them; "" for counts, flags and fractions. Displays of the metrics take their
     /// units from here.
-    pub const UNITS: [(&'static str, &'static str); 23] = [
+    pub const UNITS: [(&'static str, &'static str); 24] = [
         ("duration", "s"),
         ("pursuers", ""),
         ("collision_radius", "m"),
@@ -339,6 +343,7 @@ impl EpisodeSummary {
         ("filter_mean_correction", "m/s^2"),
         ("filter_infeasible_steps", ""),
         ("tracking_error", "m"),
+        ("reenclose_times", "s"),
     ];
 }
 
@@ -405,6 +410,7 @@ pub fn summarize(
             let time: f64 = agents.iter().map(|a| a.tracking_time).sum();
             (time > 0.0).then(|| (agents.iter().map(|a| a.tracking_sq).sum::<f64>() / time).sqrt())
         },
+        reenclose_times: Vec::new(),
     }
 }
 

@@ -32,6 +32,10 @@
 //! heading = -1.2
 //! ```
 //!
+//! `[[schedule]]` tables (optional) add pursuers joining and leaving mid-episode in the RL
+//! environment (see [`crate::schedule`]); `encircle run` and [`crate::trajectory`] do not use
+//! them.
+//!
 //! Instead of `[[pursuers]]`, a `[random_annulus]` table draws them from a seed:
 //! `n` (default 6), `range = [200.0, 700.0]` [m], `bearing = [0.05, 1.5707963267948966]` [rad];
 //! the polar angle is uniform on [0, 2 pi).
@@ -286,6 +290,8 @@ pub struct Scenario {
     pub layout: Layout,
     /// Dynamic obstacles ([`crate::obstacles`]); `None` (the built-ins but `obstacles`): none.
     pub obstacles: Option<ObstacleSpec>,
+    /// Pursuers joining and leaving mid-episode in the RL environment (empty: none).
+    pub schedule: Vec<crate::schedule::Event>,
 }
 
 #[derive(Deserialize)]
@@ -305,6 +311,8 @@ struct ScenarioFile {
     random_annulus: Option<RandomAnnulusEntry>,
     #[serde(default)]
     obstacles: Option<ObstacleSpec>,
+    #[serde(default)]
+    schedule: Vec<crate::schedule::Event>,
 }
 
 /// What [`Scenario::to_toml`] writes: the same keys, every one given.
@@ -324,12 +332,15 @@ struct ScenarioOut<'a> {
     random_annulus: Option<RandomAnnulus>,
     #[serde(skip_serializing_if = "Option::is_none")]
     obstacles: Option<&'a ObstacleSpec>,
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    schedule: &'a [crate::schedule::Event],
 }
 
 /// Names of the built-in scenarios.
-pub const BUILTIN: [&str; 8] = [
+pub const BUILTIN: [&str; 9] = [
     "paper-six",
     "paper-join",
+    "join-leave",
     "swarm-10",
     "swarm-20",
     "random-annulus",
@@ -353,6 +364,7 @@ impl Scenario {
             dt: DEFAULT_DT,
             layout,
             obstacles: None,
+            schedule: Vec::new(),
         }
     }
 
@@ -382,6 +394,15 @@ impl Scenario {
                 60.0,
                 polar(&PAPER_JOIN),
             ),
+            "join-leave" => Self {
+                schedule: join_leave_schedule(),
+                ..Self::new(
+                    "join-leave",
+                    "Four pursuers on the circle; two join from outside at 40 s, P1 leaves at 80 s",
+                    120.0,
+                    polar(&PAPER_JOIN[..4]),
+                )
+            },
             "swarm-10" => Self::new(
                 "swarm-10",
                 "Ten pursuers on a spiral of falling range",
@@ -501,6 +522,7 @@ impl Scenario {
             dt: raw.dt.unwrap_or(DEFAULT_DT),
             layout,
             obstacles: raw.obstacles,
+            schedule: raw.schedule,
         };
         scenario.validate()?;
         Ok(scenario)
@@ -523,6 +545,7 @@ impl Scenario {
             pursuers,
             random_annulus,
             obstacles: self.obstacles.as_ref(),
+            schedule: &self.schedule,
         };
         // Serialising plain numbers and strings cannot fail.
         toml::to_string(&file).unwrap_or_default()
@@ -585,6 +608,14 @@ impl Scenario {
         if let Some(obstacles) = &self.obstacles {
             obstacles.validate()?;
         }
+        // Everything but the bound by the episode's length, which the RL configuration sets.
+        crate::schedule::Schedule::resolve(
+            &self.schedule,
+            self.num_pursuers(),
+            self.dt,
+            f64::INFINITY,
+            self.params.radius,
+        )?;
         Ok(())
     }
 
@@ -659,17 +690,6 @@ impl Scenario {
             Some(spec) => spec.fill(rng, &self.target, &self.params, self.duration, out),
             None => out.clear(),
         }
-    }
-
-    /// The initial states and obstacles for `seed`, drawn as an environment's reset on its
-    /// stream 0 draws them.
-    pub fn initial_world(&self, seed: u64) -> (Vec<PursuerState>, Vec<Obstacle>) {
-        let mut rng = env_rng(seed, 0);
-        let mut states = vec![PursuerState::default(); self.num_pursuers()];
-        self.fill_initial_states(&mut rng, &mut states);
-        let mut obstacles = Vec::new();
-        self.fill_obstacles(&mut rng, &mut obstacles);
-        (states, obstacles)
     }
 
     /// The initial states for `seed` (environment 0's stream).
@@ -899,6 +919,29 @@ const PAPER_JOIN: [(f64, f64, f64); 6] = [
     (160.0, 1.75, 0.70),
     (500.0, 0.55, 0.70),
 ];
+
+/// `join-leave`: two pursuers join at 40 s (entries drawn from the stream), P1 leaves at 80 s.
+fn join_leave_schedule() -> Vec<crate::schedule::Event> {
+    use crate::schedule::{Event, Leave};
+    let at = |time: f64| Event {
+        time,
+        join: None,
+        leave: None,
+        range: None,
+        angle: None,
+        bearing: None,
+    };
+    vec![
+        Event {
+            join: Some(2),
+            ..at(40.0)
+        },
+        Event {
+            leave: Some(Leave::Indices(vec![0])),
+            ..at(80.0)
+        },
+    ]
+}
 
 /// n pursuers evenly spaced in polar angle, numbered clockwise (angle -2 pi k / n), with range
 /// falling linearly from 700 m (P1) to 550 m (Pn) and bearing 1.35 rad for all: the swarm

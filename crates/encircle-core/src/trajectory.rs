@@ -16,6 +16,7 @@ use crate::metrics::{AgentMetrics, EpisodeSummary};
 use crate::neighbours::SearchMethod;
 use crate::obstacles::Obstacle;
 use crate::scenario::{require_coordinates, MAX_COORDINATE};
+use crate::schedule::Schedule;
 use crate::target_motion::TargetMotion;
 
 /// Options of [`simulate`] besides the law's parameters.
@@ -88,6 +89,9 @@ pub struct Trajectory {
     pub obstacle_radius: Vec<f64>,
     /// (steps + 1, m, 2): x [m], y [m] of each obstacle's centre at each sample.
     pub obstacles: Vec<f64>,
+    /// (steps + 1, n): whether each pursuer is in the scene at each sample (all true without
+    /// a schedule of joining and leaving pursuers).
+    pub active: Vec<bool>,
     /// Per-pursuer metrics at the end.
     pub agents: Vec<AgentMetrics>,
     /// Episode summary at the end.
@@ -144,6 +148,30 @@ pub fn simulate_with(
     params: GuidanceParams,
     options: SimOptions,
     obstacles: &[Obstacle],
+    between_chunks: impl FnMut(usize) -> Result<()>,
+) -> Result<Trajectory> {
+    simulate_scheduled(
+        initial,
+        target,
+        params,
+        options,
+        obstacles,
+        None,
+        between_chunks,
+    )
+}
+
+/// [`simulate_with`] under a schedule of joining and leaving pursuers ([`crate::schedule`]),
+/// whose draws come from `rng` (the RL env's: environment 0's stream after the initial
+/// states): `initial` holds the pursuers present at the start, and the trajectory all of
+/// them, the joiners included (parked on the target, inactive, until they join).
+pub fn simulate_scheduled(
+    initial: &[PursuerState],
+    target: TargetState,
+    params: GuidanceParams,
+    options: SimOptions,
+    obstacles: &[Obstacle],
+    schedule: Option<(Schedule, rand_chacha::ChaCha8Rng)>,
     mut between_chunks: impl FnMut(usize) -> Result<()>,
 ) -> Result<Trajectory> {
     require_positive("dt", options.dt)?;
@@ -161,8 +189,17 @@ pub fn simulate_with(
             "needs at least one pursuer, shape (n, 3)",
         ));
     }
+    let (schedule, rng) = schedule.unzip();
+    if let Some(s) = schedule.as_ref().filter(|s| s.initial != initial.len()) {
+        return Err(EncircleError::invalid(
+            "states",
+            format!("{} pursuers", initial.len()),
+            &format!("the schedule starts with {}", s.initial),
+        ));
+    }
+    let n = schedule.as_ref().map_or(initial.len(), |s| s.total);
     // An obstacle's samples take less room than a pursuer's.
-    limits::check_trajectory(options.steps, initial.len() + obstacles.len())?;
+    limits::check_trajectory(options.steps, n + obstacles.len())?;
     for (k, s) in initial.iter().enumerate() {
         require_coordinates(&format!("states[{k}]"), &[s.x, s.y])?;
     }
@@ -186,7 +223,6 @@ pub fn simulate_with(
             ),
         ));
     }
-    let n = initial.len();
     let config = BatchConfig {
         dt: options.dt,
         collision_radius: options.collision_radius,
@@ -194,9 +230,13 @@ pub fn simulate_with(
         search: options.search,
         target_motion: options.target_motion,
         target_feedforward: options.target_feedforward,
+        schedule,
         ..BatchConfig::analytic(1, n, params)
     };
     let mut sim = BatchSim::new(config)?;
+    if let Some(rng) = rng {
+        sim.set_rng(0, rng);
+    }
     sim.reset_env(0, initial, target)?;
     sim.set_obstacles(0, obstacles)?;
     let m = obstacles.len();
@@ -218,6 +258,7 @@ pub fn simulate_with(
         min_distance: Vec::with_capacity(steps + 1),
         obstacle_radius: obstacles.iter().map(Obstacle::radius).collect(),
         obstacles: Vec::with_capacity((steps + 1) * m * 2),
+        active: Vec::with_capacity((steps + 1) * n),
         agents: Vec::new(),
         summary: sim.summary(0),
     };
@@ -234,6 +275,7 @@ pub fn simulate_with(
             traj.los_angle.push(rel.los);
             traj.bearing.push(rel.bearing);
         }
+        traj.active.extend_from_slice(world.active());
         traj.min_distance.push(sim.min_pair_distance(0, cell));
         let world = sim.world(0);
         for o in world.obstacles() {

@@ -168,7 +168,8 @@ impl PyScenario {
         enclose_tolerance: Option<f64>,
         target_feedforward: bool,
     ) -> PyResult<PyTrajectory> {
-        use encircle_core::trajectory::{simulate_with, steps_for, SimOptions};
+        use encircle_core::schedule::Schedule;
+        use encircle_core::trajectory::{simulate_scheduled, steps_for, SimOptions};
         guarded(|| {
             let s = self.0.clone();
             let dt = dt.unwrap_or(s.dt);
@@ -182,9 +183,27 @@ impl PyScenario {
                 target_feedforward,
                 ..defaults
             };
-            let (states, obstacles) = s.initial_world(seed);
+            // The scenario's schedule acts within the run's duration.
+            let schedule = Schedule::resolve(
+                &s.schedule,
+                s.num_pursuers(),
+                dt,
+                duration.unwrap_or(s.duration),
+                s.params.radius,
+            )
+            .map_err(PyEncircleError)?;
             let traj = detached_interruptible(py, move |check| {
-                simulate_with(&states, s.target, s.params, options, &obstacles, check)
+                // As the RL env's environment 0 after `reset(seed)`: the initial states, the
+                // obstacles, then the joiners, from one stream.
+                let mut rng = encircle_core::scenario::env_rng(seed, 0);
+                let mut initial = vec![Default::default(); s.num_pursuers()];
+                s.fill_initial_states(&mut rng, &mut initial);
+                let mut obstacles = Vec::new();
+                s.fill_obstacles(&mut rng, &mut obstacles);
+                let schedule = schedule.map(|sch| (sch, rng));
+                simulate_scheduled(
+                    &initial, s.target, s.params, options, &obstacles, schedule, check,
+                )
             })?;
             PyTrajectory::new(py, traj)
         })

@@ -2,7 +2,8 @@
 //!
 //! A snapshot holds everything that determines the batch's future: every world (positions,
 //! headings, target, the last sensing and law evaluation, the metrics accumulators, the
-//! simulated time and step count, the position of its random stream, its obstacles), which pursuers are in
+//! simulated time and step count, the position of its random stream, its obstacles, its
+//! progress through the schedule of joining and leaving pursuers), which pursuers are in
 //! their episode, the decisions taken, the last outputs (observations, rewards, flags,
 //! `final_obs`), the configuration (as TOML, which round-trips every float exactly) and the
 //! autoreset mode. A batch restored from it steps to the same bits as the original.
@@ -25,7 +26,8 @@ const MAGIC: [u8; 8] = *b"encircle";
 
 /// The format version this build writes and reads. 2: worlds carry the target's motion
 /// state ([`crate::target_motion`]), their obstacles and the per-pursuer obstacle-collision
-/// flags and times ([`crate::obstacles`]).
+/// flags and times ([`crate::obstacles`]), and their progress through the schedule of joining
+/// and leaving pursuers ([`crate::schedule`]).
 pub const SNAPSHOT_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
