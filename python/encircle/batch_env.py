@@ -72,7 +72,9 @@ class BatchEnv:
         self.metadata = {"autoreset_mode": self._core.autoreset_mode}
         self.num_envs = num_envs
         self.n_pursuers = self._core.n_pursuers
-        self.single_observation_space = observation_space(self._core.obs_dim)
+        self.single_observation_space = observation_space(
+            self._core.obs_dim, target_velocity=config.observe_target_velocity
+        )
         self.single_action_space = action_space()
 
     @property

@@ -92,6 +92,7 @@ def run_scenario(
     enclose_tolerance: float | None = None,
     gif: bool = False,
     mp4: bool = False,
+    target_feedforward: bool = False,
 ) -> tuple[dict[str, Any], list[Path]]:
     """Runs `scenario`, writes its metrics, figures and animations into the folder `out`
     (created if needed), each file atomically.
@@ -108,6 +109,7 @@ def run_scenario(
         dt=dt,
         collision_radius=collision_radius,
         enclose_tolerance=enclose_tolerance,
+        target_feedforward=target_feedforward,
     )
     metrics = traj.metrics()
     metrics["scenario"] = scenario.name
@@ -191,6 +193,15 @@ def _add_run_options(parser: argparse.ArgumentParser, out: Path, *, gif: bool) -
     )
 
 
+def _add_target_feedforward(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--target-feedforward",
+        action="store_true",
+        help="give the law the target's velocity (a departure from the paper, "
+        "docs/moving-target.md)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="encircle", description="Self-organizing multi-agent target enclosing."
@@ -210,6 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--boundary-layer", type=float, help="boundary layer phi [m/s]; 0 = sign")
     run.add_argument("--accel-max", type=float, help="saturation a_max [m/s^2]")
     run.add_argument("--no-avoidance", action="store_true", help="switch the repulsion off")
+    _add_target_feedforward(run)
 
     evaluate = commands.add_parser(
         "eval", help="Monte Carlo collision-rate evaluation of a controller on seeded episodes"
@@ -253,6 +265,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="the decentralised safety filter applied to the controller's acceleration "
         "(docs/safety.md), default none",
     )
+    evaluate.add_argument(
+        "--target-motion",
+        type=_toml_value,
+        help='how the target moves, a TOML table such as \'{kind = "constant-velocity", '
+        "speed = 0.2, heading = 0.0}' (speeds in units of v; default the scenario's)",
+    )
+    _add_target_feedforward(evaluate)
     evaluate.add_argument("--batch", type=_count(1), default=64, help="episodes simulated at once")
     _add_output_options(evaluate, None)
 
@@ -330,6 +349,7 @@ def run_command(args: argparse.Namespace) -> list[Path]:
             enclose_tolerance=args.enclose_tolerance,
             gif=args.gif,
             mp4=args.mp4,
+            target_feedforward=args.target_feedforward,
         )
     print(format_metrics({k: v for k, v in metrics.items() if k != "params"}))
     return _final_paths(written, staging, final)
@@ -355,6 +375,8 @@ def evaluate_command(args: argparse.Namespace) -> list[Path]:
             "collision_radius": args.collision_radius,
             "enclose_tolerance": args.enclose_tolerance,
             "safety_filter": args.safety_filter,
+            "target_motion": args.target_motion,
+            "target_feedforward": args.target_feedforward or None,
         },
     )
     with tqdm(total=len(seeds), desc=controller.name, unit="episode") as bar:

@@ -24,7 +24,7 @@ _OPTIONAL_TYPES: dict[str, type] = {
     "filter_margin": float,
 }
 # Keywords that take objects rather than one number or string.
-_OBJECTS = ("params", "control")
+_OBJECTS = ("params", "control", "target_motion")
 # Keywords that take one of a few names.
 _CHOICES = {
     "on_collision": ("terminate", "end", "penalize"),
@@ -58,6 +58,8 @@ def add_arguments(parser: argparse.ArgumentParser, *, exclude: tuple[str, ...] =
         if name in _OBJECTS or name in exclude:
             continue
         kind = _OPTIONAL_TYPES.get(name) or (str if name == "scenario" else type(default))
+        if kind is bool:
+            kind = _boolean
         shown = default.name if name == "scenario" else default
         parser.add_argument(
             "--" + name.replace("_", "-"),
@@ -65,6 +67,13 @@ def add_arguments(parser: argparse.ArgumentParser, *, exclude: tuple[str, ...] =
             choices=_CHOICES.get(name),
             help=f"{doc}{f' [{unit}]' if unit else ''}; default {shown}",
         )
+
+
+def _boolean(text: str) -> bool:
+    """An argparse type: ``true`` or ``false`` (``bool("false")`` would be True)."""
+    if text.lower() not in ("true", "false"):
+        raise argparse.ArgumentTypeError(f"{text!r} is not true or false")
+    return text.lower() == "true"
 
 
 def from_arguments(args: argparse.Namespace) -> dict[str, Any]:

@@ -33,7 +33,7 @@ the rewards are computed in Rust (`encircle._native.EnvBatch`); the Python class
 | Agents count | n (default 6, or the scenario's) |
 | Action shape | (1,) |
 | Action values | Box(-1, 1, (1,), float32) |
-| Observation shape | (8 + 5 k,), k = `neighbours` (default 4: 28) |
+| Observation shape | (8 + 5 k,), k = `neighbours` (default 4: 28); + 2 with the target's velocity |
 | Observation values | Box(float32), normalised, bounded as in the observation table |
 | State shape | (4 n,): `state()`, `state_space` |
 
@@ -85,6 +85,7 @@ and r_ij / r_s in [0, 1]) except e_i / r_d, in [-1, float32 max]: the space's bo
 | 6 | r_ij / r_s to it | its distance |
 | 7 | a_law / a_max | the law's command, which a residual corrects |
 | 8+5m .. 12+5m | m-th neighbour: mask, x/r_s, y/r_s, cos dchi, sin dchi | local traffic |
+| 8+5k, 9+5k | `observe_target_velocity` only: target velocity, own frame / v | moving targets |
 
 **State** (`state()`, for centralised critics): [x, y, cos chi, sin chi] of every pursuer,
 positions relative to the target over r_d, float32, in `state_space` = Box(-inf, inf, (4 n,)).

@@ -47,6 +47,9 @@ __all__ = [
 ANALYTIC = ("sliding-mode", "no-avoidance", "circular-formation")
 # The keywords of the safety filter, which an evaluation applies to any controller.
 FILTER_FIELDS = ("safety_filter", "filter_range", "filter_margin", "filter_gain")
+# The keywords of the world an episode runs in, which an evaluation applies to any controller
+# (a learned one keeps its observation, so `observe_target_velocity` is not among them).
+WORLD_FIELDS = ("target_motion", "target_feedforward")
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,7 @@ class EpisodeRecord:
     filter_intervention_rate: float = 0.0
     filter_mean_correction: float = 0.0
     filter_infeasible_steps: int = 0
+    tracking_error: float | None = None
 
 
 def run_episodes(
@@ -128,7 +132,8 @@ def run_episodes(
     defaults) with the keywords ``changes`` applied: its scenario, ``n_pursuers``, ``params``,
     ``max_time``, ``collision_radius``, ``enclose_tolerance`` and the safety filter
     (``safety_filter``, ``filter_range``, ``filter_margin``, ``filter_gain``), which wraps any
-    controller, the law or a policy. A learned controller keeps
+    controller, the law or a policy, and the world (``WORLD_FIELDS``: the target's motion and
+    the law's target feed-forward). A learned controller keeps
     the rest of the configuration it was trained with (control mode, decision interval,
     residual scale, observation). ``progress`` is an optional callable taking the number of
     episodes just finished. ``threads`` are the engine's worker threads, as for
@@ -158,6 +163,7 @@ def controller_config(controller: Controller, episodes: EnvConfig) -> EnvConfig:
         # A policy trained with light metrics is still evaluated on every metric.
         "metrics": "full",
         **{name: getattr(episodes, name) for name in FILTER_FIELDS},
+        **{name: getattr(episodes, name) for name in WORLD_FIELDS},
     }
     if controller.policy is None:
         params = episodes.params or episodes.resolved_scenario.params
@@ -224,6 +230,7 @@ def _record(name: str, seed: int, m: dict[str, Any]) -> EpisodeRecord:
         filter_intervention_rate=float(m["filter_intervention_rate"]),
         filter_mean_correction=float(m["filter_mean_correction"]),
         filter_infeasible_steps=int(m["filter_infeasible_steps"]),
+        tracking_error=m["tracking_error"],
     )
 
 

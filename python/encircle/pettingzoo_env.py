@@ -71,7 +71,9 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
             c.law_accel[0],
             c.saturated[0],
         )
-        space = observation_space(self._core.obs_dim)
+        space = observation_space(
+            self._core.obs_dim, target_velocity=config.observe_target_velocity
+        )
         self.observation_spaces = dict.fromkeys(self.possible_agents, space)
         self.action_spaces = dict.fromkeys(self.possible_agents, action_space())
         self.state_space = state_space(n)

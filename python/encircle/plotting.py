@@ -76,8 +76,10 @@ class TrajectoryLike(Protocol):
     range_error: np.ndarray  # (T+1, n) e_i = r_iT - r_d [m]
     los_angle: np.ndarray  # (T+1, n) theta_iT [rad]
     min_distance: np.ndarray  # (T+1,) minimum pairwise distance [m]
-    target: np.ndarray  # (2,) [m]
+    target: np.ndarray  # (2,) [m] at the start
     radius: float  # r_d [m]
+    # Optional: (T+1, 2) the target's x, y [m] at each sample (a moving target); without it the
+    # target stays at ``target``.
 
 
 def plot_overview(
@@ -211,7 +213,7 @@ def plot_snapshots(
     for panel, t in enumerate(times):
         ax = fig.add_subplot(grid[panel // ncols, panel % ncols])
         k = int(np.abs(run.times - t).argmin())
-        _draw_scene(ax, run)
+        _draw_scene(ax, run, k)
         pos = run.states[k]
         for i in range(n):
             ax.plot(run.states[: k + 1, i, 0], run.states[: k + 1, i, 1], color=colours[i], lw=1)
@@ -294,7 +296,17 @@ def animate(
     ax = fig.add_subplot()
     xlim, ylim = _square_limits(run)
     arrow = 0.06 * (xlim[1] - xlim[0])
-    _draw_scene(ax, run)
+    moving = run.target_moves
+    target_artists: list[Artist] = []
+    if moving:
+        # The target, its circle and its path so far move with it, drawn every frame.
+        target_path = ax.plot([], [], color="k", ls=":", lw=1.2, zorder=1)[0]
+        target_circle = Circle((0.0, 0.0), run.radius, fill=False, ls="--", lw=1.0, ec="k")
+        ax.add_patch(target_circle)
+        target_mark = ax.plot([], [], marker="x", color="k", ms=9, mew=2, ls="none", zorder=5)[0]
+        target_artists = [target_path, target_circle, target_mark]
+    else:
+        _draw_scene(ax, run)
     ax.set_xlim(xlim)
     ax.set_ylim(ylim)
     ax.set_aspect("equal")
@@ -355,8 +367,15 @@ def animate(
                 disc.set_center(tuple(pos[i, :2]))
                 disc.set_linewidth(2.0 if hit[i] else 0.0)
         clock.set_text(f"t = {times[k]:.{decimals}f} s")
+        if moving:
+            stride = max(1, k // MAX_PLOT_POINTS)
+            path = run.target_states[k::-stride]
+            target_path.set_data(path[:, 0], path[:, 1])
+            target_circle.set_center(tuple(run.target_states[k]))
+            target_mark.set_data([run.target_states[k, 0]], [run.target_states[k, 1]])
 
-    frames = _blit_frames(fig, [*trails, *discs, dots, heads, clock], update, ks)
+    dynamic = [*target_artists, *trails, *discs, dots, heads, clock]
+    frames = _blit_frames(fig, dynamic, update, ks)
     save_video(frames, path, fps=frame_rate)
     return path
 
@@ -415,6 +434,11 @@ class _Run:
     min_distance: np.ndarray
     target: np.ndarray
     radius: float
+    target_states: np.ndarray  # (T+1, 2) [m]
+
+    @property
+    def target_moves(self) -> bool:
+        return bool(np.any(self.target_states != self.target_states[0]))
 
 
 def _load(traj: TrajectoryLike) -> _Run:
@@ -438,7 +462,15 @@ def _load(traj: TrajectoryLike) -> _Run:
         arrays[name] = np.asarray(getattr(traj, name))
         if arrays[name].shape != shape:
             raise ValueError(f"traj.{name} must have shape {shape}, got {arrays[name].shape}")
-    return _Run(states=states, radius=float(traj.radius), **arrays)
+    target_states = getattr(traj, "target_states", None)
+    if target_states is None:
+        target_states = np.tile(arrays["target"], (samples, 1))
+    target_states = np.asarray(target_states, dtype=float)
+    if target_states.shape != (samples, 2):
+        raise ValueError(
+            f"traj.target_states must have shape {(samples, 2)}, got {target_states.shape}"
+        )
+    return _Run(states=states, radius=float(traj.radius), target_states=target_states, **arrays)
 
 
 def new_figure(figsize: tuple[float, float], dpi: float = DPI) -> Figure:
@@ -503,9 +535,13 @@ def _plot_series(ax: Axes, t: np.ndarray, y: np.ndarray, colours: Sequence[Colou
         ax.plot(tt, yy[:, i], color=c, lw=1.0)
 
 
-def _draw_scene(ax: Axes, run: _Run) -> None:
-    """Target and desired circle, the fixed background of every plan-view panel."""
-    tx, ty = run.target
+def _draw_scene(ax: Axes, run: _Run, k: int = -1) -> None:
+    """Target and desired circle at sample ``k`` (default the last), the background of every
+    plan-view panel, with the target's path up to ``k`` when it moves."""
+    tx, ty = run.target_states[k]
+    if run.target_moves:
+        path = run.target_states[: (k % len(run.target_states)) + 1]
+        ax.plot(path[:, 0], path[:, 1], color="k", ls=":", lw=1.2, zorder=1)
     ax.add_patch(Circle((tx, ty), run.radius, fill=False, ls="--", lw=1.0, ec="k", zorder=1))
     ax.plot(tx, ty, marker="x", color="k", ms=9, mew=2, ls="none", zorder=5)
 
@@ -662,10 +698,9 @@ def _break_wraps(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _square_limits(run: _Run) -> tuple[tuple[float, float], tuple[float, float]]:
     """Equal-span limits holding the whole run and the r_d circle, with a margin."""
     xy = run.states[:, :, :2].reshape(-1, 2)
-    tx, ty = run.target
     r = run.radius
-    lo = np.minimum(xy.min(axis=0), [tx - r, ty - r])
-    hi = np.maximum(xy.max(axis=0), [tx + r, ty + r])
+    lo = np.minimum(xy.min(axis=0), run.target_states.min(axis=0) - r)
+    hi = np.maximum(xy.max(axis=0), run.target_states.max(axis=0) + r)
     centre = (lo + hi) / 2.0
     half = 0.55 * float(np.max(hi - lo))
     return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)

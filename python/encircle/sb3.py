@@ -70,7 +70,7 @@ class EncircleVecEnv(VecEnv):
         self.render_mode = render_mode  # read by VecEnv.__init__
         super().__init__(
             num_envs * self.n_pursuers,
-            observation_space(self._core.obs_dim),
+            observation_space(self._core.obs_dim, target_velocity=config.observe_target_velocity),
             action_space(),
         )
         self._actions: np.ndarray | None = None

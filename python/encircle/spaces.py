@@ -19,15 +19,22 @@ _HEAD_LOW = (-1.0, -1.0, -1.0, 0.0, -1.0, -1.0, 0.0, -1.0)
 _HEAD_HIGH = (float(np.finfo(np.float32).max), 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
 _NEIGHBOUR_LOW = (0.0, -1.0, -1.0, -1.0, -1.0)
 _NEIGHBOUR_HIGH = (1.0, 1.0, 1.0, 1.0, 1.0)
+# With ``observe_target_velocity``: the target's velocity in the pursuer's frame / v, clamped.
+_TARGET_VELOCITY_LOW = (-1.0, -1.0)
+_TARGET_VELOCITY_HIGH = (1.0, 1.0)
 
 
-def observation_space(obs_dim: int) -> spaces.Box:
+def observation_space(obs_dim: int, *, target_velocity: bool = False) -> spaces.Box:
     """Box of shape (obs_dim,), float32, with the bounds of the observation table of
     ``parallel_env``: e_i / r_d in [-1, float32 max], mask entries in [0, 1], the rest in
-    [-1, 1]."""
-    k = (obs_dim - len(_HEAD_LOW)) // len(_NEIGHBOUR_LOW)
-    low = np.array(_HEAD_LOW + _NEIGHBOUR_LOW * k, dtype=np.float32)
-    high = np.array(_HEAD_HIGH + _NEIGHBOUR_HIGH * k, dtype=np.float32)
+    [-1, 1]; `target_velocity` says that the last two entries are the target's velocity
+    (``observe_target_velocity``)."""
+    tail_low, tail_high = (
+        (_TARGET_VELOCITY_LOW, _TARGET_VELOCITY_HIGH) if target_velocity else ((), ())
+    )
+    k = (obs_dim - len(_HEAD_LOW) - len(tail_low)) // len(_NEIGHBOUR_LOW)
+    low = np.array(_HEAD_LOW + _NEIGHBOUR_LOW * k + tail_low, dtype=np.float32)
+    high = np.array(_HEAD_HIGH + _NEIGHBOUR_HIGH * k + tail_high, dtype=np.float32)
     return spaces.Box(low, high, dtype=np.float32)
 
 
