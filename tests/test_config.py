@@ -153,6 +153,9 @@ OPTION_FIELDS = (
     "residual_base",
     "safety_filter",
     "metrics",
+    "target_motion",
+    "target_feedforward",
+    "observe_target_velocity",
 )
 
 
@@ -188,6 +191,12 @@ def test_the_fields_table_covers_every_field():
     k5 = ENCOUNTER_BASE.replace(params=encircle.GuidanceParams(k=5.0))
     assert differs(rollout(ENCOUNTER_BASE), rollout(k5))
     assert differs(rollout(EnvConfig()), rollout(EnvConfig(scenario="paper-six")))
+    # The target's motion, the law's feed-forward on it, and its velocity in the observation.
+    moving = ENCLOSE_BASE.replace(target_motion={"kind": "constant-velocity", "speed": 0.2})
+    assert differs(rollout(ENCLOSE_BASE), rollout(moving))
+    assert differs(rollout(moving), rollout(moving.replace(target_feedforward=True)))
+    seen = rollout(moving.replace(observe_target_velocity=True))
+    assert seen[0].shape[-1] == rollout(moving)[0].shape[-1] + 2
 
 
 def test_light_metrics_keep_every_step_output_and_refuse_a_summary():

@@ -3,6 +3,7 @@ plots."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -79,6 +80,9 @@ def test_world_fields_reach_a_learned_controller():
     moving = evaluation.run_episodes(controller, [0, 1], max_time=5.0, target_motion=CV)
     assert still != moving
     assert all(r.tracking_error is None or r.tracking_error >= 0 for r in moving)
+    # The report's mean is over the episodes where some pursuer reached the circle.
+    made = [dataclasses.replace(moving[0], tracking_error=e) for e in (2.0, None, 4.0)]
+    assert evaluation.report(made)["tracking_error"] == 3.0
 
 
 def test_eval_and_run_take_the_keywords(tmp_path, capsys):

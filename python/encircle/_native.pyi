@@ -151,7 +151,7 @@ class Scenario:
         dt: float | None = None,
         collision_radius: float | None = None,
         enclose_tolerance: float | None = None,
-        target_feedforward: bool = False,
+        target_feedforward: bool | None = None,
     ) -> Trajectory: ...
 
 def guidance_accel(

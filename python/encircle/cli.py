@@ -92,7 +92,7 @@ def run_scenario(
     enclose_tolerance: float | None = None,
     gif: bool = False,
     mp4: bool = False,
-    target_feedforward: bool = False,
+    target_feedforward: bool | None = None,
 ) -> tuple[dict[str, Any], list[Path]]:
     """Runs `scenario`, writes its metrics, figures and animations into the folder `out`
     (created if needed), each file atomically.
@@ -349,7 +349,7 @@ def run_command(args: argparse.Namespace) -> list[Path]:
             enclose_tolerance=args.enclose_tolerance,
             gif=args.gif,
             mp4=args.mp4,
-            target_feedforward=args.target_feedforward,
+            target_feedforward=args.target_feedforward or None,
         )
     print(format_metrics({k: v for k, v in metrics.items() if k != "params"}))
     return _final_paths(written, staging, final)

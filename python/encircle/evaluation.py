@@ -279,6 +279,8 @@ def report(records: Iterable[EpisodeRecord], **settings: Any) -> dict[str, Any]:
         "saturation_fraction": mean(r.saturation_fraction for r in recs),
         "rotation_reversals": mean(r.rotation_reversals for r in recs),
         "sliding_sign_changes_per_second": mean(r.sliding_sign_changes_per_second for r in recs),
+        # Over the episodes in which some pursuer reached the circle (None in the others).
+        "tracking_error": mean(r.tracking_error for r in recs if r.tracking_error is not None),
         "filter": {
             "intervention_rate": mean(r.filter_intervention_rate for r in recs),
             "mean_correction": mean(r.filter_mean_correction for r in recs),

@@ -124,8 +124,9 @@ impl PyScenario {
     /// and `dt` [s] when given (`dt <= duration`: at least one step); `collision_radius` [m]
     /// and `enclose_tolerance` [m] set the metrics (None: the defaults of `EnvConfig`). Ctrl-C
     /// interrupts it. The target moves as the scenario's `target_motion` says;
-    /// `target_feedforward` gives the law its velocity (docs/moving-target.md).
-    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=None, enclose_tolerance=None, target_feedforward=false))]
+    /// `target_feedforward` gives the law its velocity (docs/moving-target.md; None: the
+    /// default of `EnvConfig`).
+    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=None, enclose_tolerance=None, target_feedforward=None))]
     #[allow(clippy::too_many_arguments)]
     fn run(
         &self,
@@ -135,7 +136,7 @@ impl PyScenario {
         dt: Option<f64>,
         collision_radius: Option<f64>,
         enclose_tolerance: Option<f64>,
-        target_feedforward: bool,
+        target_feedforward: Option<bool>,
     ) -> PyResult<PyTrajectory> {
         use encircle_core::trajectory::{simulate_with, steps_for, SimOptions};
         guarded(|| {
@@ -148,7 +149,7 @@ impl PyScenario {
                 collision_radius: collision_radius.unwrap_or(defaults.collision_radius),
                 enclose_tolerance: enclose_tolerance.unwrap_or(defaults.enclose_tolerance),
                 target_motion: s.target_motion.clone(),
-                target_feedforward,
+                target_feedforward: target_feedforward.unwrap_or(defaults.target_feedforward),
                 ..defaults
             };
             let traj = detached_interruptible(py, move |check| {
