@@ -100,6 +100,7 @@ def run_scenario(
     enclose_tolerance: float | None = None,
     gif: bool = False,
     mp4: bool = False,
+    target_feedforward: bool | None = None,
 ) -> tuple[dict[str, Any], list[Path]]:
     """Runs `scenario`, writes its metrics, figures and animations into the folder `out`
     (created if needed), each file atomically.
@@ -116,6 +117,7 @@ def run_scenario(
         dt=dt,
         collision_radius=collision_radius,
         enclose_tolerance=enclose_tolerance,
+        target_feedforward=target_feedforward,
     )
     metrics = traj.metrics()
     metrics["scenario"] = scenario.name
@@ -199,6 +201,15 @@ def _add_run_options(parser: argparse.ArgumentParser, out: Path, *, gif: bool) -
     )
 
 
+def _add_target_feedforward(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--target-feedforward",
+        action="store_true",
+        help="give the law the target's velocity (a departure from the paper, "
+        "docs/moving-target.md)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="encircle", description="Self-organizing multi-agent target enclosing."
@@ -218,9 +229,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--boundary-layer", type=float, help="boundary layer phi [m/s]; 0 = sign")
     run.add_argument("--accel-max", type=float, help="saturation a_max [m/s^2]")
     run.add_argument("--no-avoidance", action="store_true", help="switch the repulsion off")
-    run.add_argument(
-        "--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}"
-    )
+    run.add_argument("--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}")
+    _add_target_feedforward(run)
 
     evaluate = commands.add_parser(
         "eval", help="Monte Carlo collision-rate evaluation of a controller on seeded episodes"
@@ -267,6 +277,13 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument(
         "--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}"
     )
+    evaluate.add_argument(
+        "--target-motion",
+        type=_toml_value,
+        help='how the target moves, a TOML table such as \'{kind = "constant-velocity", '
+        "speed = 0.2, heading = 0.0}' (speeds in units of v; default the scenario's)",
+    )
+    _add_target_feedforward(evaluate)
     evaluate.add_argument("--batch", type=_count(1), default=64, help="episodes simulated at once")
     _add_output_options(evaluate, None)
 
@@ -346,6 +363,7 @@ def run_command(args: argparse.Namespace) -> list[Path]:
             enclose_tolerance=args.enclose_tolerance,
             gif=args.gif,
             mp4=args.mp4,
+            target_feedforward=args.target_feedforward or None,
         )
     print(format_metrics({k: v for k, v in metrics.items() if k != "params"}))
     return _final_paths(written, staging, final)
@@ -372,6 +390,8 @@ def evaluate_command(args: argparse.Namespace) -> list[Path]:
             "enclose_tolerance": args.enclose_tolerance,
             "safety_filter": args.safety_filter,
             "obstacles": args.obstacles,
+            "target_motion": args.target_motion,
+            "target_feedforward": args.target_feedforward or None,
         },
     )
     with tqdm(total=len(seeds), desc=controller.name, unit="episode") as bar:

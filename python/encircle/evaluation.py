@@ -51,9 +51,9 @@ __all__ = [
 ANALYTIC = ("sliding-mode", "no-avoidance", "circular-formation")
 # The keywords of the safety filter, which an evaluation applies to any controller.
 FILTER_FIELDS = ("safety_filter", "filter_range", "filter_margin", "filter_gain")
-# The keywords that change the world the pursuers are in, which an evaluation applies to any
-# controller, a learned one included.
-WORLD_FIELDS = ("obstacles", "schedule")
+# The keywords of the world an episode runs in, which an evaluation applies to any controller
+# (a learned one keeps its observation, so `observe_target_velocity` is not among them).
+WORLD_FIELDS = ("target_motion", "target_feedforward", "obstacles", "schedule")
 
 
 @dataclass(frozen=True)
@@ -117,6 +117,7 @@ class EpisodeRecord:
     filter_intervention_rate: float = 0.0
     filter_mean_correction: float = 0.0
     filter_infeasible_steps: int = 0
+    tracking_error: float | None = None
     obstacle_collisions: int = 0
     # Per event of the schedule: from the event until every active pursuer is enclosed again
     # [s], None if never; empty without a schedule.
@@ -139,10 +140,10 @@ def run_episodes(
     defaults) with the keywords ``changes`` applied: its scenario, ``n_pursuers``, ``params``,
     ``max_time``, ``collision_radius``, ``enclose_tolerance``, the safety filter
     (``safety_filter``, ``filter_range``, ``filter_margin``, ``filter_gain``), which wraps any
-    controller, the law or a policy, and the world's perturbations (``WORLD_FIELDS``:
-    ``obstacles``, the ``schedule`` of pursuers joining and leaving), which apply to any
-    controller too. A learned controller keeps the rest of the configuration it was trained
-    with (control mode, decision interval, residual scale, observation). ``progress`` is an
+    controller, the law or a policy, and the world (``WORLD_FIELDS``: the target's motion and
+    the law's target feed-forward, ``obstacles``, the ``schedule`` of pursuers joining and
+    leaving). A learned controller keeps the rest of the configuration it was trained with
+    (control mode, decision interval, residual scale, observation). ``progress`` is an
     optional callable taking the number of episodes just finished. ``threads`` are the
     engine's worker threads, as for
     :class:`encircle.BatchEnv` (a training run passes its ``env_threads``).
@@ -237,6 +238,7 @@ def _record(name: str, seed: int, m: dict[str, Any]) -> EpisodeRecord:
         filter_intervention_rate=float(m["filter_intervention_rate"]),
         filter_mean_correction=float(m["filter_mean_correction"]),
         filter_infeasible_steps=int(m["filter_infeasible_steps"]),
+        tracking_error=m["tracking_error"],
         obstacle_collisions=int(m["obstacle_collisions"]),
         reenclose_times=tuple(m["reenclose_times"]),
     )
@@ -287,6 +289,8 @@ def report(records: Iterable[EpisodeRecord], **settings: Any) -> dict[str, Any]:
         "saturation_fraction": mean(r.saturation_fraction for r in recs),
         "rotation_reversals": mean(r.rotation_reversals for r in recs),
         "sliding_sign_changes_per_second": mean(r.sliding_sign_changes_per_second for r in recs),
+        # Over the episodes in which some pursuer reached the circle (None in the others).
+        "tracking_error": mean(r.tracking_error for r in recs if r.tracking_error is not None),
         "filter": {
             "intervention_rate": mean(r.filter_intervention_rate for r in recs),
             "mean_correction": mean(r.filter_mean_correction for r in recs),

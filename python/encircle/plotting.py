@@ -77,8 +77,10 @@ class TrajectoryLike(Protocol):
     range_error: np.ndarray  # (T+1, n) e_i = r_iT - r_d [m]
     los_angle: np.ndarray  # (T+1, n) theta_iT [rad]
     min_distance: np.ndarray  # (T+1,) minimum pairwise distance [m]
-    target: np.ndarray  # (2,) [m]
+    target: np.ndarray  # (2,) [m] at the start
     radius: float  # r_d [m]
+    # Optional: (T+1, 2) the target's x, y [m] at each sample (a moving target); without it the
+    # target stays at ``target``.
     # Optional: obstacles (T+1, m, 2) centres [m] and obstacle_radius (m,) [m]; none if absent.
 
 
@@ -213,7 +215,7 @@ def plot_snapshots(
     for panel, t in enumerate(times):
         ax = fig.add_subplot(grid[panel // ncols, panel % ncols])
         k = int(np.abs(run.times - t).argmin())
-        _draw_scene(ax, run)
+        _draw_scene(ax, run, k)
         pos = run.states[k]
         for i in range(n):
             ax.plot(run.states[: k + 1, i, 0], run.states[: k + 1, i, 1], color=colours[i], lw=1)
@@ -296,7 +298,17 @@ def animate(
     ax = fig.add_subplot()
     xlim, ylim = _square_limits(run)
     arrow = 0.06 * (xlim[1] - xlim[0])
-    _draw_scene(ax, run)
+    moving = run.target_moves
+    target_artists: list[Artist] = []
+    if moving:
+        # The target, its circle and its path so far move with it, drawn every frame.
+        target_path = ax.plot([], [], color="k", ls=":", lw=1.2, zorder=1)[0]
+        target_circle = Circle((0.0, 0.0), run.radius, fill=False, ls="--", lw=1.0, ec="k")
+        ax.add_patch(target_circle)
+        target_mark = ax.plot([], [], marker="x", color="k", ms=9, mew=2, ls="none", zorder=5)[0]
+        target_artists = [target_path, target_circle, target_mark]
+    else:
+        _draw_scene(ax, run)
     ax.set_xlim(xlim)
     ax.set_ylim(ylim)
     ax.set_aspect("equal")
@@ -365,8 +377,14 @@ def animate(
         for j, disc in enumerate(obstacles):
             disc.set_center(tuple(run.obstacles[k, j]))
         clock.set_text(f"t = {times[k]:.{decimals}f} s")
+        if moving:
+            stride = max(1, k // MAX_PLOT_POINTS)
+            path = run.target_states[k::-stride]
+            target_path.set_data(path[:, 0], path[:, 1])
+            target_circle.set_center(tuple(run.target_states[k]))
+            target_mark.set_data([run.target_states[k, 0]], [run.target_states[k, 1]])
 
-    dynamic = [*obstacles, *trails, *discs, dots, heads, clock]
+    dynamic = [*target_artists, *obstacles, *trails, *discs, dots, heads, clock]
     frames = _blit_frames(fig, dynamic, update, ks)
     save_video(frames, path, fps=frame_rate)
     return path
@@ -428,6 +446,11 @@ class _Run:
     radius: float
     obstacles: np.ndarray  # (T+1, m, 2) centres [m]; m = 0 without obstacles
     obstacle_radius: np.ndarray  # (m,) [m]
+    target_states: np.ndarray  # (T+1, 2) [m]
+
+    @property
+    def target_moves(self) -> bool:
+        return bool(np.any(self.target_states != self.target_states[0]))
 
 
 def _load(traj: TrajectoryLike) -> _Run:
@@ -464,11 +487,20 @@ def _load(traj: TrajectoryLike) -> _Run:
             f"traj.obstacles must have shape {(samples, len(radii), 2)} for "
             f"{len(radii)} obstacle radii, got {obstacles.shape}"
         )
+    target_states = getattr(traj, "target_states", None)
+    if target_states is None:
+        target_states = np.tile(arrays["target"], (samples, 1))
+    target_states = np.asarray(target_states, dtype=float)
+    if target_states.shape != (samples, 2):
+        raise ValueError(
+            f"traj.target_states must have shape {(samples, 2)}, got {target_states.shape}"
+        )
     return _Run(
         states=states,
         radius=float(traj.radius),
         obstacles=obstacles,
         obstacle_radius=radii,
+        target_states=target_states,
         **arrays,
     )
 
@@ -535,9 +567,13 @@ def _plot_series(ax: Axes, t: np.ndarray, y: np.ndarray, colours: Sequence[Colou
         ax.plot(tt, yy[:, i], color=c, lw=1.0)
 
 
-def _draw_scene(ax: Axes, run: _Run) -> None:
-    """Target and desired circle, the fixed background of every plan-view panel."""
-    tx, ty = run.target
+def _draw_scene(ax: Axes, run: _Run, k: int = -1) -> None:
+    """Target and desired circle at sample ``k`` (default the last), the background of every
+    plan-view panel, with the target's path up to ``k`` when it moves."""
+    tx, ty = run.target_states[k]
+    if run.target_moves:
+        path = run.target_states[: (k % len(run.target_states)) + 1]
+        ax.plot(path[:, 0], path[:, 1], color="k", ls=":", lw=1.2, zorder=1)
     ax.add_patch(Circle((tx, ty), run.radius, fill=False, ls="--", lw=1.0, ec="k", zorder=1))
     ax.plot(tx, ty, marker="x", color="k", ms=9, mew=2, ls="none", zorder=5)
 
@@ -705,10 +741,9 @@ def _break_wraps(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _square_limits(run: _Run) -> tuple[tuple[float, float], tuple[float, float]]:
     """Equal-span limits holding the whole run and the r_d circle, with a margin."""
     xy = run.states[:, :, :2].reshape(-1, 2)
-    tx, ty = run.target
     r = run.radius
-    lo = np.minimum(np.nanmin(xy, axis=0), [tx - r, ty - r])
-    hi = np.maximum(np.nanmax(xy, axis=0), [tx + r, ty + r])
+    lo = np.minimum(np.nanmin(xy, axis=0), run.target_states.min(axis=0) - r)
+    hi = np.maximum(np.nanmax(xy, axis=0), run.target_states.max(axis=0) + r)
     centre = (lo + hi) / 2.0
     half = 0.55 * float(np.max(hi - lo))
     return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)

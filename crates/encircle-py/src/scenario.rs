@@ -155,8 +155,9 @@ impl PyScenario {
     /// and `dt` [s] when given (`dt <= duration`: at least one step); `collision_radius` [m]
     /// and `enclose_tolerance` [m] set the metrics (None: the defaults of `EnvConfig`). Ctrl-C
     /// interrupts it. The target moves as the scenario's `target_motion` says;
-    /// `target_feedforward` gives the law its velocity (docs/moving-target.md).
-    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=None, enclose_tolerance=None, target_feedforward=false))]
+    /// `target_feedforward` gives the law its velocity (docs/moving-target.md; None: the
+    /// default of `EnvConfig`).
+    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=None, enclose_tolerance=None, target_feedforward=None))]
     #[allow(clippy::too_many_arguments)]
     fn run(
         &self,
@@ -166,7 +167,7 @@ impl PyScenario {
         dt: Option<f64>,
         collision_radius: Option<f64>,
         enclose_tolerance: Option<f64>,
-        target_feedforward: bool,
+        target_feedforward: Option<bool>,
     ) -> PyResult<PyTrajectory> {
         use encircle_core::schedule::Schedule;
         use encircle_core::trajectory::{simulate_scheduled, steps_for, SimOptions};
@@ -180,7 +181,7 @@ impl PyScenario {
                 collision_radius: collision_radius.unwrap_or(defaults.collision_radius),
                 enclose_tolerance: enclose_tolerance.unwrap_or(defaults.enclose_tolerance),
                 target_motion: s.target_motion.clone(),
-                target_feedforward,
+                target_feedforward: target_feedforward.unwrap_or(defaults.target_feedforward),
                 ..defaults
             };
             // The scenario's schedule acts within the run's duration.
