@@ -106,7 +106,8 @@ def rollout(config: EnvConfig, steps: int = 10, action: float = 0.3) -> list[np.
         out += [env.obs.copy(), env.rewards.copy(), env.terminated.copy(), env.truncated.copy()]
         out += [env.collided.copy(), env.accel.copy()]
     summary = env.summary(0)
-    out.append(np.array([float(v) if v is not None else -1.0 for v in summary.values()]))
+    scalars = [v for v in summary.values() if not isinstance(v, list)]
+    out.append(np.array([float(v) if v is not None else -1.0 for v in scalars]))
     return out
 
 
@@ -153,6 +154,7 @@ OPTION_FIELDS = (
     "residual_base",
     "safety_filter",
     "metrics",
+    "schedule",
 )
 
 
@@ -170,6 +172,8 @@ def test_the_fields_table_covers_every_field():
     # The option fields act too.
     assert differs(rollout(ENCOUNTER_BASE), rollout(ENCOUNTER_BASE.replace(on_collision="end")))
     assert differs(rollout(ENCOUNTER_BASE), rollout(ENCOUNTER_BASE.replace(control="direct")))
+    leave = ENCOUNTER_BASE.replace(schedule=[{"time": 0.5, "leave": [0]}])
+    assert differs(rollout(ENCOUNTER_BASE), rollout(leave))
     # The residual on the law's demand: the encounter saturates the law, so the two differ.
     on_demand = ENCOUNTER_BASE.replace(residual_base="demand")
     assert differs(rollout(ENCOUNTER_BASE, action=-0.6), rollout(on_demand, action=-0.6))

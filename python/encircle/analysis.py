@@ -117,11 +117,15 @@ def clockwise_order(traj: Any, k: int) -> list[int]:
     Clockwise means decreasing line-of-sight angle. The order is a cycle, so it is rotated to
     start at pursuer P2 (index 1) when there are at least two pursuers, which is how the paper
     writes its orderings (e.g. ``P2-P1-P3-P4-P5-P6``). Angles need not be wrapped. Compare two
-    orders with :func:`same_cycle`.
+    orders with :func:`same_cycle`. Pursuers not in the scene at sample ``k`` (``traj.active``,
+    a schedule's joiners and leavers) are left out.
     """
     theta = np.mod(np.asarray(traj.los_angle, dtype=float)[k], 2.0 * np.pi)
     order = [int(i) for i in np.argsort(-theta, kind="stable")]
-    if len(order) < 2:
+    active = getattr(traj, "active", None)
+    if active is not None:
+        order = [i for i in order if active[k][i]]
+    if len(order) < 2 or 1 not in order:
         return order
     start = order.index(1)
     return order[start:] + order[:start]

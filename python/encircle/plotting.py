@@ -311,9 +311,11 @@ def animate(
         linewidths=0.5,
         zorder=3,
     )
+    # Finite start points: a quiver keeps an arrow whose first position is NaN (a schedule's
+    # joiner) hidden for good. Each frame sets the positions.
     heads = ax.quiver(
-        run.states[0, :, 0],
-        run.states[0, :, 1],
+        np.nan_to_num(run.states[0, :, 0]),
+        np.nan_to_num(run.states[0, :, 1]),
         np.zeros(n),
         np.zeros(n),
         color=colours,
@@ -415,6 +417,8 @@ class _Run:
     min_distance: np.ndarray
     target: np.ndarray
     radius: float
+    # (T+1, n): in the scene at each sample (a schedule's joiners and leavers), or None.
+    active: np.ndarray | None = None
 
 
 def _load(traj: TrajectoryLike) -> _Run:
@@ -441,9 +445,15 @@ def _load(traj: TrajectoryLike) -> _Run:
     active = getattr(traj, "active", None)
     if active is not None and not np.all(active):
         # A schedule's joiners before they join and leavers after they leave are not in the
-        # scene: NaN positions are not drawn (and break their trails).
+        # scene: their samples are NaN, which is not drawn (and breaks their lines).
+        absent = ~np.asarray(active, dtype=bool)
         states = states.copy()
-        states[~np.asarray(active, dtype=bool)] = np.nan
+        states[absent] = np.nan
+        for name in ("range_error", "los_angle"):
+            arrays[name] = np.where(absent, np.nan, arrays[name].astype(float))
+        for name in ("accel", "sliding"):
+            arrays[name] = np.where(absent[:-1], np.nan, arrays[name].astype(float))
+        return _Run(states=states, radius=float(traj.radius), active=~absent, **arrays)
     return _Run(states=states, radius=float(traj.radius), **arrays)
 
 

@@ -318,10 +318,10 @@ struct ScenarioOut<'a> {
 pub const BUILTIN: [&str; 6] = [
     "paper-six",
     "paper-join",
-    "join-leave",
     "swarm-10",
     "swarm-20",
     "random-annulus",
+    "join-leave",
 ];
 
 const DEFAULT_DURATION: f64 = 60.0;
