@@ -698,7 +698,7 @@ mod tests {
             ),
         ];
         for (e, name) in bad {
-            let err = Schedule::resolve(&[e.clone()], 4, 0.01, 120.0, 100.0)
+            let err = Schedule::resolve(std::slice::from_ref(&e), 4, 0.01, 120.0, 100.0)
                 .unwrap_err()
                 .to_string();
             assert!(err.contains(&format!("`{name}`")), "{e:?}: {err}");
