@@ -191,14 +191,11 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         obs_out, *rest = self._outputs
         obs = obs_out.copy()
         rew, term, trunc, coll, dist, accel, law, sat = (x.tolist() for x in rest)
-        alive = self._core.alive[0]
-        left = self._core.left(0) if self._scheduled else None
-        # A joiner comes in alive, or truncated at once when the episode ends with its step.
-        agents = [
-            a
-            for a, i in self._index.items()
-            if a in live or (self._scheduled and (alive[i] or trunc[i]))
-        ]
+        left, agents = None, [a for a in self.agents if a in live]
+        if self._scheduled:
+            left, alive = self._core.left(0), self._core.alive[0]
+            # A joiner comes in alive, or truncated at once when the episode ends with its step.
+            agents = [a for a, i in self._index.items() if a in live or alive[i] or trunc[i]]
         observations, rewards, terminations, truncations, infos = outputs
         for agent in agents:
             i = self._index[agent]
