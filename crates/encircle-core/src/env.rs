@@ -4,7 +4,9 @@
 //! A decision holds each learned action for `substeps` physics steps while the guidance law is
 //! evaluated at every physics step. After the decision every pursuer still in its episode gets
 //! an observation, a reward ([`crate::reward`]) and its termination and truncation flags;
-//! environments whose pursuers are all done are reset in the same call when
+//! environments whose pursuers are all done, with no join of the schedule pending
+//! ([`crate::schedule`]: a joiner enters the episode with the outputs of the decision it joins
+//! in, a leaver is terminated in the decision it leaves in), are reset in the same call when
 //! [`AutoReset::SameStep`] is chosen (their last observations go to [`Outputs::final_obs`]).
 //!
 //! The outputs are written straight into caller-owned buffers ([`Outputs`]): the Python
