@@ -115,6 +115,8 @@ def test_scenarios_builtin_toml_and_seeds(tmp_path):
         "random-annulus",
         "moving-target",
         "evasive-target",
+        "obstacles",
+        "join-leave",
     ]
     rand = encircle.Scenario("random-annulus").with_n_pursuers(8)
     assert rand.is_random and rand.n_pursuers == 8

@@ -340,13 +340,13 @@ struct ScenarioOut<'a> {
 pub const BUILTIN: [&str; 9] = [
     "paper-six",
     "paper-join",
-    "join-leave",
     "swarm-10",
     "swarm-20",
     "random-annulus",
     "moving-target",
     "evasive-target",
     "obstacles",
+    "join-leave",
 ];
 
 const DEFAULT_DURATION: f64 = 60.0;
