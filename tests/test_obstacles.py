@@ -15,8 +15,12 @@ from encircle import ConfigError, EnvConfig, _native, cli, evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 RANDOM = {"count": 4, "radius": 10.0, "speed": 0.5, "motion": "line"}
-# Straight through the desired circle, against the pursuers' clockwise sense, from t = 0.
-CROSSING = {"list": [{"radius": 15.0, "x": 0.0, "y": 300.0, "vx": 0.0, "vy": -20.0}]}
+# On the desired circle (r_d = 100 m), against the pursuers' clockwise sense, at v / 2.
+CROSSING = {
+    "list": [
+        {"radius": 10.0, "cx": 0.0, "cy": 0.0, "orbit_radius": 100.0, "angular_speed": 0.2}
+    ]
+}
 
 
 def test_the_keyword_is_off_by_default_and_checked():
@@ -74,7 +78,7 @@ def test_obstacles_are_sensed_in_the_neighbour_slots():
 
 def test_a_crossing_obstacle_is_a_collision_in_the_records():
     law = evaluation.load_controller("sliding-mode")
-    kw = {"scenario": "paper-six", "max_time": 30.0}
+    kw = {"scenario": "paper-six", "max_time": 60.0}
     clean = evaluation.run_episodes(law, [0], **kw)[0]
     hit = evaluation.run_episodes(law, [0], obstacles=CROSSING, **kw)[0]
     assert (clean.collision, clean.obstacle_collisions) == (False, 0)
@@ -89,7 +93,7 @@ def test_world_fields_reach_a_learned_controller():
     episodes = EnvConfig(obstacles=RANDOM)
     assert evaluation.controller_config(policy, episodes).obstacles == RANDOM
     assert "obstacles" in evaluation.WORLD_FIELDS
-    kw = {"max_time": 30.0}
+    kw = {"max_time": 60.0}
     clean = evaluation.run_episodes(policy, [0, 1], **kw)
     perturbed = evaluation.run_episodes(policy, [0, 1], obstacles=CROSSING, **kw)
     assert clean != perturbed
@@ -110,13 +114,13 @@ def test_the_preset_runs_and_carries_its_obstacles(tmp_path):
     cli.main(["run", "obstacles", "--out", str(tmp_path), "--duration", "2", "--gif"])
     assert (tmp_path / "obstacles" / "obstacles.gif").stat().st_size > 0
     moved = scenario.with_obstacles(CROSSING)
-    assert moved.obstacles["list"][0]["vy"] == -20.0
+    assert moved.obstacles["list"][0]["orbit_radius"] == 100.0
     assert scenario.with_obstacles(None).obstacles is None
 
 
 def test_the_cli_passes_obstacles_to_eval(tmp_path, capsys):
-    table = "{list = [{radius = 15.0, x = 0.0, y = 300.0, vx = 0.0, vy = -20.0}]}"
-    args = ["eval", "--episodes", "1", "--scenario", "paper-six", "--max-time", "30"]
+    table = "{list = [{radius = 10.0, cx = 0.0, cy = 0.0, orbit_radius = 100.0, angular_speed = 0.2}]}"
+    args = ["eval", "--episodes", "1", "--scenario", "paper-six", "--max-time", "60"]
     cli.main([*args, "--obstacles", table, "--out", str(tmp_path / "o")])
     import json
 

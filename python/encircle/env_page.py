@@ -108,7 +108,10 @@ ranked with the pursuers by distance and listed when that point is within r_s, d
 direction of its velocity (0 for a resting disc) minus i's heading; obs_dim does not change,
 so policies trained without obstacles can be evaluated among them. The paper's law (entries
 3-7) does not know them; the safety filter treats each as a neighbour that keeps its sensed
-velocity, its radius added to the margin (`docs/safety.md`, the `safety` module docs).
+velocity, its radius added to the margin (`docs/safety.md`, the `safety` module docs). The
+`obstacles` preset is the paper's six pursuers among three discs of 10 m crossing at v / 2
+([animation](figures/obstacles.gif), `encircle run obstacles --gif`: the law, which does not
+know them, runs into them).
 
 **State** (`state()`, for centralised critics): [x, y, cos chi, sin chi] of every pursuer,
 positions relative to the target over r_d, float32, in `state_space` = Box(-inf, inf, (4 n,)).
