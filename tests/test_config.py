@@ -153,6 +153,7 @@ OPTION_FIELDS = (
     "residual_base",
     "safety_filter",
     "metrics",
+    "obstacles",
 )
 
 
@@ -188,6 +189,9 @@ def test_the_fields_table_covers_every_field():
     k5 = ENCOUNTER_BASE.replace(params=encircle.GuidanceParams(k=5.0))
     assert differs(rollout(ENCOUNTER_BASE), rollout(k5))
     assert differs(rollout(EnvConfig()), rollout(EnvConfig(scenario="paper-six")))
+    # A resting disc between the head-on pair (tests/test_obstacles.py has the rest).
+    disc = {"list": [{"radius": 3.0, "x": 0.0, "y": 130.0}]}
+    assert differs(rollout(ENCOUNTER_BASE), rollout(ENCOUNTER_BASE.replace(obstacles=disc)))
 
 
 def test_light_metrics_keep_every_step_output_and_refuse_a_summary():

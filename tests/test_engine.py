@@ -113,6 +113,7 @@ def test_scenarios_builtin_toml_and_seeds(tmp_path):
         "swarm-10",
         "swarm-20",
         "random-annulus",
+        "obstacles",
     ]
     rand = encircle.Scenario("random-annulus").with_n_pursuers(8)
     assert rand.is_random and rand.n_pursuers == 8

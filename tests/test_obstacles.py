@@ -17,9 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RANDOM = {"count": 4, "radius": 10.0, "speed": 0.5, "motion": "line"}
 # On the desired circle (r_d = 100 m), against the pursuers' clockwise sense, at v / 2.
 CROSSING = {
-    "list": [
-        {"radius": 10.0, "cx": 0.0, "cy": 0.0, "orbit_radius": 100.0, "angular_speed": 0.2}
-    ]
+    "list": [{"radius": 10.0, "cx": 0.0, "cy": 0.0, "orbit_radius": 100.0, "angular_speed": 0.2}]
 }
 
 
@@ -29,7 +27,7 @@ def test_the_keyword_is_off_by_default_and_checked():
     assert config.obstacles == RANDOM
     assert EnvConfig.from_toml(config.to_toml()) == config
     assert EnvConfig.from_dict(config.to_dict()) == config
-    with pytest.raises(ConfigError, match="obstacles.count"):
+    with pytest.raises(ConfigError, match=r"obstacles\.count"):
         EnvConfig(obstacles={**RANDOM, "count": 0})
     with pytest.raises(ConfigError, match="motion"):
         EnvConfig(obstacles={**RANDOM, "motion": "zigzag"})
@@ -119,7 +117,9 @@ def test_the_preset_runs_and_carries_its_obstacles(tmp_path):
 
 
 def test_the_cli_passes_obstacles_to_eval(tmp_path, capsys):
-    table = "{list = [{radius = 10.0, cx = 0.0, cy = 0.0, orbit_radius = 100.0, angular_speed = 0.2}]}"
+    table = (
+        "{list = [{radius = 10.0, cx = 0.0, cy = 0.0, orbit_radius = 100.0, angular_speed = 0.2}]}"
+    )
     args = ["eval", "--episodes", "1", "--scenario", "paper-six", "--max-time", "60"]
     cli.main([*args, "--obstacles", table, "--out", str(tmp_path / "o")])
     import json

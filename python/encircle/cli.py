@@ -218,9 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--boundary-layer", type=float, help="boundary layer phi [m/s]; 0 = sign")
     run.add_argument("--accel-max", type=float, help="saturation a_max [m/s^2]")
     run.add_argument("--no-avoidance", action="store_true", help="switch the repulsion off")
-    run.add_argument(
-        "--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}"
-    )
+    run.add_argument("--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}")
 
     evaluate = commands.add_parser(
         "eval", help="Monte Carlo collision-rate evaluation of a controller on seeded episodes"

@@ -348,6 +348,7 @@ fn constraint_of(
 /// (-1 right, +1 left), and its constraint on the pursuer's a (see the module docs, "Moving
 /// obstacles").
 #[inline]
+#[allow(clippy::too_many_arguments)]
 fn obstacle_branch(
     config: &SafetyFilter,
     own: &PursuerState,
@@ -445,9 +446,12 @@ const RELAX_ITERATIONS: usize = 60;
 /// `own` and every entry of `neighbours` are states (x, y [m], heading [rad]); the pursuer
 /// itself must not be among `neighbours`, which may hold pursuers out of range (they are
 /// skipped). `speed` v [m/s] and `accel_max` a_max [m/s^2] are shared by all pursuers, `dt` [s]
-/// is the physics step over which the result is held. All inputs are taken as finite and
+/// is the physics step over which the result is held. `obstacles` are the obstacles' states
+/// at the start of the step (see "Moving obstacles" above; those whose edge is beyond the
+/// sensing range are skipped), empty without obstacles. All inputs are taken as finite and
 /// positive where they must be; validate `config` with [`SafetyFilter::validate`] once. Allocates
 /// nothing.
+#[allow(clippy::too_many_arguments)]
 pub fn filter(
     config: &SafetyFilter,
     own: &PursuerState,

@@ -209,3 +209,42 @@ fn random_obstacles_are_drawn_at_each_reset_and_restored_from_snapshots() {
     env.reset_env(0, None, &mut out.view()).unwrap();
     assert_ne!(env.sim().world(0).obstacles(), first);
 }
+
+#[test]
+fn a_scenario_file_takes_an_obstacles_table_and_the_keyword_overrides_it() {
+    let text = "name = \"with-discs\"\n[random_annulus]\nn = 3\n\
+                [obstacles]\ncount = 2\nradius = 7.0\nspeed = 0.25\nmotion = \"circle\"\n";
+    let scenario = Scenario::from_toml(text, "test").unwrap();
+    let random = ObstacleSpec::Random(RandomObstacles {
+        count: 2,
+        radius: 7.0,
+        speed: 0.25,
+        motion: Motion::Circle,
+    });
+    assert_eq!(scenario.obstacles, Some(random));
+    assert_eq!(
+        Scenario::from_toml(&scenario.to_toml(), "again").unwrap(),
+        scenario
+    );
+    let (batch, _) = env(EnvConfig {
+        scenario: scenario.clone(),
+        ..Default::default()
+    });
+    assert_eq!(batch.sim().world(0).obstacles().len(), 2);
+    let one = ObstacleSpec::List(vec![Obstacle::Line {
+        radius: 1.0,
+        x: 0.0,
+        y: 0.0,
+        vx: 0.0,
+        vy: 0.0,
+    }]);
+    let (batch, _) = env(EnvConfig {
+        scenario,
+        obstacles: Some(one),
+        ..Default::default()
+    });
+    assert_eq!(batch.sim().world(0).obstacles().len(), 1);
+    let bad = text.replace("count = 2", "count = 0");
+    let err = Scenario::from_toml(&bad, "test").unwrap_err().to_string();
+    assert!(err.contains("`obstacles.count`"), "{err}");
+}

@@ -397,9 +397,7 @@ impl PyEnvBatch {
                 [disc.x, disc.y, disc.radius]
             })
             .collect();
-        Ok(flat
-            .into_pyarray(py)
-            .reshape([world.obstacles().len(), 3])?)
+        flat.into_pyarray(py).reshape([world.obstacles().len(), 3])
     }
 
     /// Which pursuers of environment `env` are in the simulation (not terminated).
