@@ -158,6 +158,7 @@ OPTION_FIELDS = (
     "target_feedforward",
     "observe_target_velocity",
     "schedule",
+    "obstacles",
 )
 
 
@@ -201,6 +202,9 @@ def test_the_fields_table_covers_every_field():
     assert differs(rollout(moving), rollout(moving.replace(target_feedforward=True)))
     seen = rollout(moving.replace(observe_target_velocity=True))
     assert seen[0].shape[-1] == rollout(moving)[0].shape[-1] + 2
+    # A resting disc between the head-on pair (tests/test_obstacles.py has the rest).
+    disc = {"list": [{"radius": 3.0, "x": 0.0, "y": 130.0}]}
+    assert differs(rollout(ENCOUNTER_BASE), rollout(ENCOUNTER_BASE.replace(obstacles=disc)))
 
 
 def test_light_metrics_keep_every_step_output_and_refuse_a_summary():
