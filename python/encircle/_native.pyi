@@ -147,6 +147,11 @@ class Scenario:
         dt: float | None = None,
         collision_radius: float | None = None,
         enclose_tolerance: float | None = None,
+        sensing_range_std: float | None = None,
+        sensing_bearing_std: float | None = None,
+        sensing_dropout: float | None = None,
+        sensing_delay: int | None = None,
+        actuator_tau: float | None = None,
     ) -> Trajectory: ...
 
 def guidance_accel(
@@ -203,6 +208,11 @@ class EnvConfig:
         filter_margin: float | None = None,
         filter_gain: float | None = None,
         metrics: Literal["full", "light"] | None = None,
+        sensing_range_std: float | None = None,
+        sensing_bearing_std: float | None = None,
+        sensing_dropout: float | None = None,
+        sensing_delay: int | None = None,
+        actuator_tau: float | None = None,
     ) -> EnvConfig: ...
     def replace(self, **changes: Any) -> EnvConfig: ...
     @staticmethod
@@ -269,6 +279,16 @@ class EnvConfig:
     def filter_gain(self) -> float: ...
     @property
     def metrics(self) -> Literal["full", "light"]: ...
+    @property
+    def sensing_range_std(self) -> float: ...
+    @property
+    def sensing_bearing_std(self) -> float: ...
+    @property
+    def sensing_dropout(self) -> float: ...
+    @property
+    def sensing_delay(self) -> int: ...
+    @property
+    def actuator_tau(self) -> float: ...
 
 @final
 class EnvBatch:

@@ -30,6 +30,7 @@ from typing import Any
 import encircle
 from encircle import analysis, atomic, extras
 from encircle.config import env_config
+from encircle.evaluation import WORLD_FIELDS
 from encircle.tables import markdown_table
 
 DEFAULTS = encircle.EnvConfig()
@@ -92,9 +93,11 @@ def run_scenario(
     enclose_tolerance: float | None = None,
     gif: bool = False,
     mp4: bool = False,
+    perturbations: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], list[Path]]:
     """Runs `scenario`, writes its metrics, figures and animations into the folder `out`
-    (created if needed), each file atomically.
+    (created if needed), each file atomically. `perturbations` are sensing and actuator
+    keywords of :class:`encircle.EnvConfig` (see :meth:`encircle.Scenario.run`).
 
     Returns the metrics (with the initial and final clockwise orderings added) and the files.
     """
@@ -108,6 +111,7 @@ def run_scenario(
         dt=dt,
         collision_radius=collision_radius,
         enclose_tolerance=enclose_tolerance,
+        **(perturbations or {}),
     )
     metrics = traj.metrics()
     metrics["scenario"] = scenario.name
@@ -191,6 +195,26 @@ def _add_run_options(parser: argparse.ArgumentParser, out: Path, *, gif: bool) -
     )
 
 
+def _add_perturbation_options(parser: argparse.ArgumentParser) -> None:
+    """`--sensing-range-std` ... for the world's perturbations (`evaluation.WORLD_FIELDS`),
+    with the units, meanings and defaults of the schema."""
+    fields = {name: (default, unit, doc) for name, default, unit, doc in encircle.EnvConfig.fields()}
+    for name in WORLD_FIELDS:
+        default, unit, doc = fields[name]
+        unit_text = f" [{unit}]" if unit else ""
+        parser.add_argument(
+            "--" + name.replace("_", "-"),
+            type=type(default),
+            help=f"{doc}{unit_text}, default {default}",
+        )
+
+
+def _perturbations(args: argparse.Namespace) -> dict[str, Any]:
+    """The perturbation keywords given on the command line."""
+    values = {name: getattr(args, name) for name in WORLD_FIELDS}
+    return {name: value for name, value in values.items() if value is not None}
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="encircle", description="Self-organizing multi-agent target enclosing."
@@ -210,6 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--boundary-layer", type=float, help="boundary layer phi [m/s]; 0 = sign")
     run.add_argument("--accel-max", type=float, help="saturation a_max [m/s^2]")
     run.add_argument("--no-avoidance", action="store_true", help="switch the repulsion off")
+    _add_perturbation_options(run)
 
     evaluate = commands.add_parser(
         "eval", help="Monte Carlo collision-rate evaluation of a controller on seeded episodes"
@@ -254,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(docs/safety.md), default none",
     )
     evaluate.add_argument("--batch", type=_count(1), default=64, help="episodes simulated at once")
+    _add_perturbation_options(evaluate)
     _add_output_options(evaluate, None)
 
     _add_train_parser(commands)
@@ -330,6 +356,7 @@ def run_command(args: argparse.Namespace) -> list[Path]:
             enclose_tolerance=args.enclose_tolerance,
             gif=args.gif,
             mp4=args.mp4,
+            perturbations=_perturbations(args),
         )
     print(format_metrics({k: v for k, v in metrics.items() if k != "params"}))
     return _final_paths(written, staging, final)
@@ -355,6 +382,7 @@ def evaluate_command(args: argparse.Namespace) -> list[Path]:
             "collision_radius": args.collision_radius,
             "enclose_tolerance": args.enclose_tolerance,
             "safety_filter": args.safety_filter,
+            **_perturbations(args),
         },
     )
     with tqdm(total=len(seeds), desc=controller.name, unit="episode") as bar:

@@ -47,6 +47,15 @@ __all__ = [
 ANALYTIC = ("sliding-mode", "no-avoidance", "circular-formation")
 # The keywords of the safety filter, which an evaluation applies to any controller.
 FILTER_FIELDS = ("safety_filter", "filter_range", "filter_margin", "filter_gain")
+# The keywords of the world's perturbations (issue 15), which an evaluation applies to any
+# controller, learned ones included: the episodes' values replace those it was trained with.
+WORLD_FIELDS = (
+    "sensing_range_std",
+    "sensing_bearing_std",
+    "sensing_dropout",
+    "sensing_delay",
+    "actuator_tau",
+)
 
 
 @dataclass(frozen=True)
@@ -157,7 +166,7 @@ def controller_config(controller: Controller, episodes: EnvConfig) -> EnvConfig:
         "on_collision": "penalize",
         # A policy trained with light metrics is still evaluated on every metric.
         "metrics": "full",
-        **{name: getattr(episodes, name) for name in FILTER_FIELDS},
+        **{name: getattr(episodes, name) for name in FILTER_FIELDS + WORLD_FIELDS},
     }
     if controller.policy is None:
         params = episodes.params or episodes.resolved_scenario.params

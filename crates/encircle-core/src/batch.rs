@@ -13,20 +13,26 @@
 //!    step) give the applied acceleration;
 //! 4. the exact zero-order-hold arc moves every pursuer, the target moves at its velocity;
 //! 5. the metrics take the step, including the closest approach of every nearby pair.
+//!
+//! With sensing perturbations ([`crate::sensing`]) steps 2 and 3 run on what each pursuer
+//! perceives; with an actuator lag ([`crate::actuator`]) step 4 turns the pursuer by the lagged
+//! acceleration. Both are skipped when off.
 
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+use crate::actuator::{lag_step, validate_tau};
 use crate::config::{EnvConfig, MetricsMode};
 use crate::control::{check_actions, ControlMode, Residual};
 use crate::error::{require_len, require_positive, EncircleError, Result};
 use crate::geometry::{closest_approach, distance_squared, Relative};
-use crate::guidance::{GuidanceLaw, GuidanceParams, LawKind};
+use crate::guidance::{Command, GuidanceLaw, GuidanceParams, LawKind};
 use crate::kinematics::{advance, wrap_angle, PursuerState, TargetState};
 use crate::metrics::{summarize, AgentMetrics, AgentStep, EpisodeSummary, FilterStep};
 use crate::neighbours::{NeighbourSearch, Positions, SearchMethod};
 use crate::safety::{filter, SafetyFilter};
 use crate::scenario::{env_rng, Scenario};
+use crate::sensing::{sensing_rng, Perception, SensingConfig};
 
 /// Configuration of a batch. Every field is checked by [`BatchSim::new`].
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +62,11 @@ pub struct BatchConfig {
     pub threads: usize,
     /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
     pub metrics: MetricsMode,
+    /// Sensing noise, dropout and delay ([`crate::sensing`]). Default exact.
+    pub sensing: SensingConfig,
+    /// Time constant of the actuator lag [s]; 0 (the default) is instantaneous
+    /// ([`crate::actuator`]).
+    pub actuator_tau: f64,
 }
 
 impl BatchConfig {
@@ -79,6 +90,8 @@ impl BatchConfig {
             search: SearchMethod::Auto,
             threads: 0,
             metrics: d.metrics,
+            sensing: SensingConfig::default(),
+            actuator_tau: d.actuator_tau,
         }
     }
 
@@ -109,6 +122,8 @@ impl BatchConfig {
         if let Some(safety) = &self.safety {
             safety.validate()?;
         }
+        self.sensing.validate()?;
+        validate_tau(self.actuator_tau)?;
         Ok(())
     }
 }
@@ -155,6 +170,10 @@ pub struct World {
     time: f64,
     steps: u64,
     rng: ChaCha8Rng,
+    /// The lagged acceleration at the end of the last physics step [m/s^2] (0 without a lag).
+    lagged: Vec<f64>,
+    /// What each pursuer perceives; `None` when sensing is exact.
+    perception: Option<Perception>,
 }
 
 /// Per-step settings shared by all environments, copied out of the config once per call.
@@ -168,10 +187,26 @@ pub(crate) struct StepSettings<'a> {
     safety: Option<SafetyFilter>,
     cell: f64,
     metrics: MetricsMode,
+    actuator_tau: f64,
+}
+
+/// What pursuer i sensed of pursuer j at the last sensing.
+#[derive(Debug, Clone, Copy)]
+pub struct Sensed {
+    /// P_j's geometry relative to the target as P_i perceives it.
+    pub rel: Relative,
+    /// P_j's perceived position [m].
+    pub x: f64,
+    /// P_j's perceived position [m].
+    pub y: f64,
+    /// P_j's sensed heading [rad].
+    pub heading: f64,
 }
 
 impl World {
-    fn new(n: usize, search: SearchMethod, rng: ChaCha8Rng) -> Self {
+    /// A world of `n` pursuers whose random streams are those of environment `stream` under
+    /// seed 0.
+    fn new(n: usize, search: SearchMethod, stream: u64, sensing: &SensingConfig) -> Self {
         Self {
             target: TargetState::default(),
             x: vec![0.0; n],
@@ -195,14 +230,23 @@ impl World {
             metrics: vec![AgentMetrics::default(); n],
             time: 0.0,
             steps: 0,
-            rng,
+            rng: env_rng(0, stream),
+            lagged: vec![0.0; n],
+            perception: (!sensing.is_exact())
+                .then(|| Perception::new(n, sensing, sensing_rng(0, stream))),
         }
     }
 
     /// A deserialised world made ready to step: checked against `n` pursuers (a corrupt
     /// snapshot is an error, never a panic later), its scratch buffers allocated and its
     /// neighbour grid rebuilt at its positions, as the last sensing left it.
-    fn restored(mut self, n: usize, search: SearchMethod, cell: f64) -> Result<Self> {
+    fn restored(
+        mut self,
+        n: usize,
+        search: SearchMethod,
+        cell: f64,
+        sensing: &SensingConfig,
+    ) -> Result<Self> {
         let lengths = [
             ("x", self.x.len()),
             ("y", self.y.len()),
@@ -216,6 +260,7 @@ impl World {
             ("step_min_distance", self.step_min_distance.len()),
             ("rel", self.rel.len()),
             ("metrics", self.metrics.len()),
+            ("lagged", self.lagged.len()),
         ];
         if let Some((name, len)) = lengths.iter().find(|(_, len)| *len != n) {
             return Err(EncircleError::snapshot(format!(
@@ -238,6 +283,15 @@ impl World {
             return Err(EncircleError::snapshot(
                 "corrupt: a world's positions or headings are not finite",
             ));
+        }
+        match (&mut self.perception, sensing.is_exact()) {
+            (Some(p), false) => p.check(n, sensing)?,
+            (None, true) => {}
+            _ => {
+                return Err(EncircleError::snapshot(
+                    "corrupt: a world's sensing state does not match the configuration",
+                ))
+            }
         }
         self.scratch = vec![PursuerState::default(); n];
         self.prev_x = vec![0.0; n];
@@ -294,6 +348,10 @@ impl World {
         self.sensed = false;
         self.time = 0.0;
         self.steps = 0;
+        self.lagged.fill(0.0);
+        if let Some(p) = &mut self.perception {
+            p.reset(&self.x, &self.y, &self.heading, target);
+        }
     }
 
     fn positions(&self) -> Positions<'_> {
@@ -333,8 +391,30 @@ impl World {
             active: &self.active,
         };
         self.search.rebuild(pos, cell);
-        self.search
-            .nearest_colliding(pos, &self.rel, p.sensing_range, &mut self.nearest);
+        match &mut self.perception {
+            None => {
+                self.search
+                    .nearest_colliding(pos, &self.rel, p.sensing_range, &mut self.nearest)
+            }
+            Some(perception) => perception.sense(
+                &self.x,
+                &self.y,
+                &self.heading,
+                &self.active,
+                p.sensing_range,
+                &mut self.nearest,
+            ),
+        }
+    }
+
+    /// The law's command for pursuer i at the last sensing, on what P_i perceives.
+    fn command(&self, law: &dyn GuidanceLaw, i: usize) -> Command {
+        let (swarm, seen) = match &self.perception {
+            None => (&self.rel[..], &self.active[..]),
+            Some(p) => p.view(i),
+        };
+        let nearest_rel = self.nearest[i].map(|j| swarm[j as usize]);
+        law.command_in_swarm(i, swarm, seen, nearest_rel.as_ref())
     }
 
     /// The law at the current state, without moving: fills `law_accel`, `sliding`, `nearest`.
@@ -343,8 +423,7 @@ impl World {
         self.sensed = true;
         for i in 0..self.x.len() {
             let cmd = if self.active[i] {
-                let nearest_rel = self.nearest[i].map(|j| self.rel[j as usize]);
-                law.command_in_swarm(i, &self.rel, &self.active, nearest_rel.as_ref())
+                self.command(law, i)
             } else {
                 Default::default()
             };
@@ -378,8 +457,7 @@ impl World {
                 continue;
             }
             let own = self.rel[i];
-            let nearest_rel = self.nearest[i].map(|j| self.rel[j as usize]);
-            let cmd = law.command_in_swarm(i, &self.rel, &self.active, nearest_rel.as_ref());
+            let cmd = self.command(law, i);
             let applied = set.control[i].apply(&cmd, actions[i], &set.residual, p.accel_max);
             let (mut accel, saturated) = (applied.accel, applied.saturated);
             let mut filtered = None;
@@ -416,6 +494,11 @@ impl World {
                 filtered = Some((accel, out));
                 accel = out.accel;
             }
+            if set.actuator_tau > 0.0 {
+                let lag = lag_step(self.lagged[i], accel, set.actuator_tau, set.dt);
+                self.lagged[i] = lag.end;
+                accel = lag.mean;
+            }
             self.law_accel[i] = cmd.accel;
             self.sliding[i] = cmd.sliding;
             self.accel[i] = accel;
@@ -451,6 +534,9 @@ impl World {
             }
         }
         self.target.advance(set.dt);
+        if let Some(p) = &mut self.perception {
+            p.record(&self.x, &self.y, &self.heading, self.target);
+        }
         self.steps += 1;
         // A product, not a running sum: the clock must not drift over long episodes.
         self.time = self.steps as f64 * set.dt;
@@ -526,6 +612,61 @@ impl World {
         &self.rel
     }
 
+    /// Pursuer i's own geometry relative to the target as it perceives it at the last
+    /// sensing (the true one when sensing is exact).
+    pub fn sensed_own(&self, i: usize) -> Relative {
+        match &self.perception {
+            None => self.rel[i],
+            Some(p) => p.view(i).0[i],
+        }
+    }
+
+    /// What pursuer i sensed of pursuer j at the last sensing (the truth when sensing is
+    /// exact); meaningful for the j that [`World::for_each_sensed`] visits and for
+    /// [`World::nearest`].
+    pub fn sensed(&self, i: usize, j: usize) -> Sensed {
+        match &self.perception {
+            None => Sensed {
+                rel: self.rel[j],
+                x: self.x[j],
+                y: self.y[j],
+                heading: self.heading[j],
+            },
+            Some(p) => {
+                let (x, y, heading) = p.perceived(i, j).unwrap_or((f64::NAN, f64::NAN, f64::NAN));
+                Sensed {
+                    rel: p.view(i).0[j],
+                    x,
+                    y,
+                    heading,
+                }
+            }
+        }
+    }
+
+    /// Calls `f(j)` for every pursuer j that P_i may sense within the search cell (>= r_s):
+    /// [`World::for_each_candidate`] when sensing is exact, else every pursuer P_i saw at the
+    /// last sensing (perceived positions may lie outside the grid's cells).
+    pub fn for_each_sensed(&self, i: usize, mut f: impl FnMut(usize)) {
+        match &self.perception {
+            None => self.for_each_candidate(i, f),
+            Some(p) => (0..self.x.len())
+                .filter(|&j| p.perceived(i, j).is_some())
+                .for_each(|j| f(j)),
+        }
+    }
+
+    /// What each pursuer perceives, or `None` when sensing is exact.
+    pub fn perception(&self) -> Option<&Perception> {
+        self.perception.as_ref()
+    }
+
+    /// The lagged acceleration at the end of the last physics step [m/s^2] (0 without an
+    /// actuator lag).
+    pub fn lagged_accel(&self) -> &[f64] {
+        &self.lagged
+    }
+
     /// Pursuer states now.
     pub fn state(&self, i: usize) -> PursuerState {
         PursuerState {
@@ -554,7 +695,8 @@ impl World {
     pub fn active(&self) -> &[bool] {
         &self.active
     }
-    /// Acceleration applied in the last physics step [m/s^2].
+    /// Acceleration applied in the last physics step [m/s^2]: with an actuator lag, the
+    /// step's mean of the lagged acceleration.
     pub fn accel(&self) -> &[f64] {
         &self.accel
     }
@@ -630,8 +772,20 @@ impl BatchSim {
         crate::limits::check_batch(config.num_envs, config.num_pursuers(), config.threads)?;
         let law = config.law.build(config.params)?;
         let n = config.num_pursuers();
+        if !config.sensing.is_exact() {
+            crate::limits::check_memory(
+                &format!(
+                    "the sensing state of {} environments of {n} pursuers",
+                    config.num_envs
+                ),
+                config
+                    .sensing
+                    .bytes_per_world(n)
+                    .and_then(|b| b.checked_mul(config.num_envs as u128)),
+            )?;
+        }
         let worlds = (0..config.num_envs)
-            .map(|e| World::new(n, config.search, env_rng(0, e as u64)))
+            .map(|e| World::new(n, config.search, e as u64, &config.sensing))
             .collect();
         let pool = match config.threads {
             0 => None,
@@ -704,7 +858,7 @@ impl BatchSim {
         let n = self.num_pursuers();
         worlds
             .into_iter()
-            .map(|w| w.restored(n, self.config.search, self.cell))
+            .map(|w| w.restored(n, self.config.search, self.cell, &self.config.sensing))
             .collect()
     }
 
@@ -713,10 +867,14 @@ impl BatchSim {
         self.worlds = worlds;
     }
 
-    /// Re-seeds environment `e`'s random stream to `(seed, stream)`.
+    /// Re-seeds environment `e`'s random streams (initial conditions, sensing) to
+    /// `(seed, stream)`.
     pub fn seed_env(&mut self, e: usize, seed: u64, stream: u64) -> Result<()> {
         self.check_env(e)?;
         self.worlds[e].rng = env_rng(seed, stream);
+        if let Some(p) = &mut self.worlds[e].perception {
+            p.seed(sensing_rng(seed, stream));
+        }
         Ok(())
     }
 
@@ -836,6 +994,7 @@ impl BatchSim {
                 safety: self.config.safety,
                 cell: self.cell,
                 metrics: self.config.metrics,
+                actuator_tau: self.config.actuator_tau,
             },
             zeros: &self.zeros,
         };
@@ -932,6 +1091,46 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The perceived-geometry path with nothing perturbed (a perception forced onto worlds
+    /// whose sensing is exact) gives the exact path's bits, for both kinds of law: the
+    /// per-observer picture, Algorithm 1 on it and the swarm law's view are the same
+    /// arithmetic on the same numbers.
+    #[test]
+    fn the_perceived_path_without_perturbations_is_the_exact_path() {
+        let scenario = Scenario::builtin("random-annulus").unwrap();
+        let n = scenario.num_pursuers();
+        for law in [LawKind::SlidingMode, LawKind::CircularFormation] {
+            let config = BatchConfig {
+                law,
+                ..BatchConfig::analytic(2, n, scenario.params)
+            };
+            let mut exact = BatchSim::new(config.clone()).unwrap();
+            let mut forced = BatchSim::new(config).unwrap();
+            for w in &mut forced.worlds {
+                w.perception = Some(Perception::new(
+                    n,
+                    &SensingConfig::default(),
+                    sensing_rng(0, 0),
+                ));
+            }
+            for sim in [&mut exact, &mut forced] {
+                for e in 0..2 {
+                    sim.seed_env(e, 4, e as u64).unwrap();
+                    sim.reset_env_from(e, &scenario).unwrap();
+                }
+                sim.step(None, 3000).unwrap();
+            }
+            let mut repulsions = 0;
+            for (a, b) in exact.worlds().iter().zip(forced.worlds()) {
+                assert_eq!((a.x(), a.y(), a.heading()), (b.x(), b.y(), b.heading()));
+                assert_eq!((a.accel(), a.nearest()), (b.accel(), b.nearest()));
+                repulsions += a.metrics().iter().map(|m| m.repulsion_steps).sum::<u64>();
+            }
+            // The test covers Algorithm 1's choices, not only the attraction.
+            assert!(law == LawKind::CircularFormation || repulsions > 0);
+        }
+    }
 
     #[test]
     fn threads_are_used_only_when_the_call_is_worth_it() {

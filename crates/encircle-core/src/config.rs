@@ -19,6 +19,7 @@ use crate::guidance::{GuidanceParams, LawKind};
 use crate::reward::RewardWeights;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
+use crate::sensing::SensingConfig;
 
 /// Most neighbours an observation can list.
 pub const MAX_NEIGHBOURS: usize = 16;
@@ -223,11 +224,24 @@ pub struct EnvConfig {
     pub filter_gain: f64,
     /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
     pub metrics: MetricsMode,
+    /// Standard deviation of the Gaussian noise on every sensed range (neighbours, target)
+    /// [m], >= 0 ([`crate::sensing`]). Default 0 (exact).
+    pub sensing_range_std: f64,
+    /// Standard deviation of the Gaussian noise on every sensed bearing [rad], >= 0. Default 0.
+    pub sensing_bearing_std: f64,
+    /// Probability that one measurement (a neighbour, the target) is lost in a physics step,
+    /// in [0, 1]. Default 0.
+    pub sensing_dropout: f64,
+    /// Age of the measurements [physics steps]. Default 0.
+    pub sensing_delay: usize,
+    /// Time constant of the first-order actuator lag on the lateral acceleration [s], >= 0
+    /// ([`crate::actuator`]). Default 0: the paper's instantaneous actuator.
+    pub actuator_tau: f64,
 }
 
 /// Every field of [`EnvConfig`] with its unit and meaning, in declaration order, for
 /// generated documentation. The defaults come from [`EnvConfig::default`].
-pub const FIELDS: [(&str, &str, &str); 24] = [
+pub const FIELDS: [(&str, &str, &str); 29] = [
     (
         "scenario",
         "",
@@ -336,6 +350,31 @@ pub const FIELDS: [(&str, &str, &str); 24] = [
         "",
         "\"full\" (every episode metric) or \"light\" (collisions and separation only; no summary)",
     ),
+    (
+        "sensing_range_std",
+        "m",
+        "std of the Gaussian noise on each sensed range (neighbours, target); 0 = exact",
+    ),
+    (
+        "sensing_bearing_std",
+        "rad",
+        "std of the Gaussian noise on each sensed bearing (neighbours, target); 0 = exact",
+    ),
+    (
+        "sensing_dropout",
+        "",
+        "probability that one measurement (a neighbour, the target) is lost in a physics step",
+    ),
+    (
+        "sensing_delay",
+        "steps",
+        "age of the neighbour and target measurements in physics steps; own state is current",
+    ),
+    (
+        "actuator_tau",
+        "s",
+        "time constant of the first-order lag on the lateral acceleration; 0 = instantaneous",
+    ),
 ];
 
 impl Default for EnvConfig {
@@ -366,6 +405,11 @@ impl Default for EnvConfig {
             filter_margin: None,
             filter_gain: SafetyFilter::default().gain,
             metrics: MetricsMode::Full,
+            sensing_range_std: 0.0,
+            sensing_bearing_std: 0.0,
+            sensing_dropout: 0.0,
+            sensing_delay: 0,
+            actuator_tau: 0.0,
         }
     }
 }
@@ -385,6 +429,8 @@ pub struct Resolved {
     pub reward: RewardWeights,
     /// The safety filter with every parameter resolved, or `None` when it is off.
     pub safety: Option<SafetyFilter>,
+    /// The sensing perturbations.
+    pub sensing: SensingConfig,
 }
 
 impl Resolved {
@@ -477,6 +523,9 @@ impl EnvConfig {
         ] {
             require_positive(name, value)?;
         }
+        let sensing = self.sensing();
+        sensing.validate()?;
+        crate::actuator::validate_tau(self.actuator_tau)?;
         Ok(Resolved {
             scenario,
             control,
@@ -484,7 +533,18 @@ impl EnvConfig {
             max_steps,
             reward,
             safety: self.safety_filter.map(|_| filter),
+            sensing,
         })
+    }
+
+    /// The sensing perturbations of the `sensing_*` fields.
+    pub fn sensing(&self) -> SensingConfig {
+        SensingConfig {
+            range_std: self.sensing_range_std,
+            bearing_std: self.sensing_bearing_std,
+            dropout: self.sensing_dropout,
+            delay: self.sensing_delay,
+        }
     }
 
     /// The configuration as TOML text that [`EnvConfig::from_toml`] reads back to an equal one.

@@ -24,6 +24,10 @@
 //! | 7 | a_law / a_max | the law's command for the coming step, which a residual corrects |
 //! | 8 + 5m .. | mask, x / r_s, y / r_s, cos dchi, sin dchi | the m-th nearest pursuer within r_s in the pursuer's own frame (x ahead, y to the left), nearest first; zeros and mask 0 beyond the count |
 //!
+//! Everything about the target and the other pursuers is what the pursuer senses: the truth by
+//! default, else with the noise, dropout and delay of [`crate::sensing`] (the same picture the
+//! law uses). Rewards are computed from the true state.
+//!
 //! **Snapshots.** [`EnvBatch::snapshot`] turns the batch mid-episode into versioned bytes and
 //! [`EnvBatch::restore`] puts a batch of the same configuration back into that state, so that
 //! it steps to the same bits as the original ([`snapshot`] says what is kept and checked).
@@ -451,6 +455,8 @@ impl EnvBatch {
             search: SearchMethod::Auto,
             threads: options.threads,
             metrics: config.metrics,
+            sensing: resolved.sensing,
+            actuator_tau: config.actuator_tau,
         })?;
         let cells = num_envs * resolved.num_pursuers();
         Ok(Self {
@@ -668,30 +674,29 @@ impl EnvBatch {
     }
 }
 
-/// Writes every pursuer's observation (zeros for inactive ones) from the world's state at its
-/// last evaluation.
+/// Writes every pursuer's observation (zeros for inactive ones) from what it sensed at the
+/// world's last evaluation (the true state unless sensing is perturbed, [`crate::sensing`]).
 fn write_observations(world: &World, p: &GuidanceParams, k: usize, out: &mut [f32]) {
     let d = obs_dim(k);
     let n = world.x().len();
-    let rel = world.relative();
     let (x, y, heading) = (world.x(), world.y(), world.heading());
     for (i, o) in out.chunks_exact_mut(d).enumerate().take(n) {
         o.fill(0.0);
         if !world.active()[i] {
             continue;
         }
-        let own = &rel[i];
+        let own = &world.sensed_own(i);
         let (sin_s, cos_s) = own.bearing.sin_cos();
         o[0] =
             (own.range_error(p.radius) / p.radius).clamp(-OBS_RANGE_LIMIT, OBS_RANGE_LIMIT) as f32;
         o[1] = cos_s as f32;
         o[2] = sin_s as f32;
         if let Some(j) = world.nearest()[i] {
-            let j = j as usize;
+            let c = world.sensed(i, j as usize);
             o[3] = 1.0;
-            o[4] = (radial_separation(own, &rel[j]) / p.sensing_range) as f32;
-            o[5] = (angular_spacing(own, &rel[j]) / std::f64::consts::PI) as f32;
-            o[6] = (distance_squared(x[i], y[i], x[j], y[j]).sqrt() / p.sensing_range) as f32;
+            o[4] = (radial_separation(own, &c.rel) / p.sensing_range) as f32;
+            o[5] = (angular_spacing(own, &c.rel) / std::f64::consts::PI) as f32;
+            o[6] = (distance_squared(x[i], y[i], c.x, c.y).sqrt() / p.sensing_range) as f32;
         }
         o[7] = (world.law_accel()[i] / p.accel_max) as f32;
         if k == 0 {
@@ -701,8 +706,9 @@ fn write_observations(world: &World, p: &GuidanceParams, k: usize, out: &mut [f3
         let mut best = [(f64::INFINITY, usize::MAX); MAX_NEIGHBOURS];
         let kk = k.min(best.len());
         let range_sq = p.sensing_range * p.sensing_range;
-        world.for_each_candidate(i, |j| {
-            let dist_sq = distance_squared(x[i], y[i], x[j], y[j]);
+        world.for_each_sensed(i, |j| {
+            let s = world.sensed(i, j);
+            let dist_sq = distance_squared(x[i], y[i], s.x, s.y);
             if dist_sq <= range_sq && (dist_sq, j) < best[kk - 1] {
                 let mut slot = kk - 1;
                 while slot > 0 && (dist_sq, j) < best[slot - 1] {
@@ -718,8 +724,9 @@ fn write_observations(world: &World, p: &GuidanceParams, k: usize, out: &mut [f3
             .enumerate()
             .filter(|(_, b)| b.1 != usize::MAX)
         {
-            let (dx, dy) = (x[j] - x[i], y[j] - y[i]);
-            let (sin_d, cos_d) = (heading[j] - heading[i]).sin_cos();
+            let s = world.sensed(i, j);
+            let (dx, dy) = (s.x - x[i], s.y - y[i]);
+            let (sin_d, cos_d) = (s.heading - heading[i]).sin_cos();
             let base = 8 + 5 * m;
             o[base] = 1.0;
             o[base + 1] = ((dx * cos_h + dy * sin_h) / p.sensing_range) as f32;

@@ -16,6 +16,8 @@
 //! | [`guidance`] | the sliding-mode law, its no-avoidance variant and its remedies |
 //! | [`formation`] | the circular-formation law of Sepulchre, Paley & Leonard (a second baseline) |
 //! | [`safety`] | the decentralised escape-circle safety filter |
+//! | [`sensing`] | what each pursuer perceives: sensing noise, dropout, delay |
+//! | [`actuator`] | the first-order actuator lag on the lateral acceleration |
 //! | [`scenario`] | built-in and TOML scenarios, seeded random initial conditions |
 //! | [`batch`] | E environments x n pursuers stepped in parallel |
 //! | [`config`] | [`config::EnvConfig`], the one schema of the RL environment and its defaults |
@@ -38,6 +40,7 @@
 // hide that more than they help.
 #![allow(clippy::needless_range_loop)]
 
+pub mod actuator;
 pub mod batch;
 pub mod config;
 pub mod control;
@@ -53,6 +56,7 @@ pub mod neighbours;
 pub mod reward;
 pub mod safety;
 pub mod scenario;
+pub mod sensing;
 pub mod trajectory;
 
 pub use error::{EncircleError, Result};

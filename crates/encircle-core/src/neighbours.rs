@@ -55,7 +55,7 @@ pub fn colliding(
 
 /// The better of two colliding neighbours under Algorithm 1's order with the index tie-break.
 #[inline]
-fn precedes(a: (f64, f64, usize), b: (f64, f64, usize)) -> bool {
+pub(crate) fn precedes(a: (f64, f64, usize), b: (f64, f64, usize)) -> bool {
     a.0 < b.0 || (a.0 == b.0 && (a.1 > b.1 || (a.1 == b.1 && a.2 < b.2)))
 }
 

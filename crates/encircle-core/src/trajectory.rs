@@ -15,6 +15,7 @@ use crate::limits;
 use crate::metrics::{AgentMetrics, EpisodeSummary};
 use crate::neighbours::SearchMethod;
 use crate::scenario::{require_coordinates, MAX_COORDINATE};
+use crate::sensing::SensingConfig;
 
 /// Options of [`simulate`] besides the law's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,6 +30,13 @@ pub struct SimOptions {
     pub enclose_tolerance: f64,
     /// Neighbour search. Default auto.
     pub search: SearchMethod,
+    /// Sensing noise, dropout and delay ([`crate::sensing`]). Default exact.
+    pub sensing: SensingConfig,
+    /// Time constant of the actuator lag [s] ([`crate::actuator`]). Default 0 (none).
+    pub actuator_tau: f64,
+    /// Seed of the sensing stream (stream 0, as [`crate::scenario::Scenario::initial_states`]
+    /// draws with environment 0's). Default 0.
+    pub seed: u64,
 }
 
 impl SimOptions {
@@ -41,6 +49,9 @@ impl SimOptions {
             collision_radius: d.collision_radius,
             enclose_tolerance: d.enclose_tolerance,
             search: SearchMethod::Auto,
+            sensing: SensingConfig::default(),
+            actuator_tau: d.actuator_tau,
+            seed: 0,
         }
     }
 }
@@ -171,9 +182,12 @@ pub fn simulate_with(
         collision_radius: options.collision_radius,
         enclose_tolerance: options.enclose_tolerance,
         search: options.search,
+        sensing: options.sensing,
+        actuator_tau: options.actuator_tau,
         ..BatchConfig::analytic(1, n, params)
     };
     let mut sim = BatchSim::new(config)?;
+    sim.seed_env(0, options.seed, 0)?;
     sim.reset_env(0, initial, target)?;
     let steps = options.steps;
     let mut traj = Trajectory {

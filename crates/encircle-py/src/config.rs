@@ -102,6 +102,39 @@ fn check_name<T>(
     Ok(())
 }
 
+/// The keywords of a recorded run's perturbations (sensing and actuator, see
+/// [`encircle_core::sensing`]): `changes` may hold only [`PERTURBATION_FIELDS`], applied to
+/// the defaults and checked; `caller` is named in errors.
+pub fn perturbations(
+    py: Python<'_>,
+    caller: &str,
+    changes: Option<&Bound<'_, PyDict>>,
+) -> PyResult<EnvConfig> {
+    if let Some(changes) = changes {
+        for key in changes.keys() {
+            let name: String = key.extract()?;
+            if !PERTURBATION_FIELDS.contains(&name.as_str()) {
+                return Err(PyEncircleError(EncircleError::UnknownField {
+                    owner: format!("{caller}()"),
+                    name,
+                    allowed: PERTURBATION_FIELDS.join(", "),
+                })
+                .into());
+            }
+        }
+    }
+    build(py, caller, &EnvConfig::default(), changes)
+}
+
+/// The `EnvConfig` keywords a recorded run accepts besides its own.
+pub const PERTURBATION_FIELDS: [&str; 5] = [
+    "sensing_range_std",
+    "sensing_bearing_std",
+    "sensing_dropout",
+    "sensing_delay",
+    "actuator_tau",
+];
+
 /// `base` with the keywords of `changes` applied and the result validated; `caller` is the
 /// public function the keywords were given to, named in errors.
 pub fn build(
@@ -393,6 +426,31 @@ impl PyEnvConfig {
     #[getter]
     fn metrics(&self) -> &'static str {
         self.0.metrics.name()
+    }
+    /// [m]
+    #[getter]
+    fn sensing_range_std(&self) -> f64 {
+        self.0.sensing_range_std
+    }
+    /// [rad]
+    #[getter]
+    fn sensing_bearing_std(&self) -> f64 {
+        self.0.sensing_bearing_std
+    }
+    /// Probability per measurement and physics step.
+    #[getter]
+    fn sensing_dropout(&self) -> f64 {
+        self.0.sensing_dropout
+    }
+    /// [physics steps]
+    #[getter]
+    fn sensing_delay(&self) -> usize {
+        self.0.sensing_delay
+    }
+    /// [s]
+    #[getter]
+    fn actuator_tau(&self) -> f64 {
+        self.0.actuator_tau
     }
 
     fn __reduce__(slf: &Bound<'_, Self>) -> PyResult<(Py<PyAny>, (String,))> {

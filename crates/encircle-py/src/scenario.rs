@@ -3,6 +3,7 @@
 use encircle_core::scenario::{Scenario, BUILTIN};
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::error::{detached_interruptible, guarded, PyEncircleError};
 use crate::params::PyGuidanceParams;
@@ -117,8 +118,11 @@ impl PyScenario {
     /// Runs the scenario under the analytic law for its duration and step, or `duration` [s]
     /// and `dt` [s] when given (`dt <= duration`: at least one step); `collision_radius` [m]
     /// and `enclose_tolerance` [m] set the metrics (None: the defaults of `EnvConfig`). Ctrl-C
-    /// interrupts it.
-    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=None, enclose_tolerance=None))]
+    /// interrupts it. `perturbations` are the `EnvConfig` keywords of sensing and actuator
+    /// (`sensing_range_std`, `sensing_bearing_std`, `sensing_dropout`, `sensing_delay`,
+    /// `actuator_tau`; None: their defaults, off); the sensing stream is seeded with `seed`.
+    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=None, enclose_tolerance=None, **perturbations))]
+    #[allow(clippy::too_many_arguments)]
     fn run(
         &self,
         py: Python<'_>,
@@ -127,8 +131,10 @@ impl PyScenario {
         dt: Option<f64>,
         collision_radius: Option<f64>,
         enclose_tolerance: Option<f64>,
+        perturbations: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyTrajectory> {
         use encircle_core::trajectory::{simulate_with, steps_for, SimOptions};
+        let perturbed = crate::config::perturbations(py, "Scenario.run", perturbations)?;
         guarded(|| {
             let s = self.0.clone();
             let dt = dt.unwrap_or(s.dt);
@@ -138,6 +144,9 @@ impl PyScenario {
                 dt,
                 collision_radius: collision_radius.unwrap_or(defaults.collision_radius),
                 enclose_tolerance: enclose_tolerance.unwrap_or(defaults.enclose_tolerance),
+                sensing: perturbed.sensing(),
+                actuator_tau: perturbed.actuator_tau,
+                seed,
                 ..defaults
             };
             let traj = detached_interruptible(py, move |check| {

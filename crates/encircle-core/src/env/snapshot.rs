@@ -2,7 +2,9 @@
 //!
 //! A snapshot holds everything that determines the batch's future: every world (positions,
 //! headings, target, the last sensing and law evaluation, the metrics accumulators, the
-//! simulated time and step count, the position of its random stream), which pursuers are in
+//! simulated time and step count, the positions of its random streams, the actuator lag's
+//! state and, with perturbed sensing, the past states, perceived targets and each pursuer's
+//! last picture of the swarm, [`crate::sensing::Perception`]), which pursuers are in
 //! their episode, the decisions taken, the last outputs (observations, rewards, flags,
 //! `final_obs`), the configuration (as TOML, which round-trips every float exactly) and the
 //! autoreset mode. A batch restored from it steps to the same bits as the original.
@@ -23,8 +25,9 @@ use crate::error::{EncircleError, Result};
 /// The first bytes of every snapshot.
 const MAGIC: [u8; 8] = *b"encircle";
 
-/// The format version this build writes and reads.
-pub const SNAPSHOT_VERSION: u32 = 1;
+/// The format version this build writes and reads. 2: worlds carry the actuator lag's state
+/// and the sensing state (issue 15).
+pub const SNAPSHOT_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -32,7 +35,7 @@ struct Header {
     version: u32,
 }
 
-/// Version 1 of the body.
+/// Version 2 of the body.
 #[derive(Serialize, Deserialize)]
 struct Body {
     /// [`EnvConfig::to_toml`].
