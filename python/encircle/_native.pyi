@@ -161,6 +161,11 @@ class Scenario:
         collision_radius: float | None = None,
         enclose_tolerance: float | None = None,
         target_feedforward: bool | None = None,
+        sensing_range_std: float | None = None,
+        sensing_bearing_std: float | None = None,
+        sensing_dropout: float | None = None,
+        sensing_delay: int | None = None,
+        actuator_tau: float | None = None,
     ) -> Trajectory: ...
 
 def guidance_accel(
@@ -222,6 +227,11 @@ class EnvConfig:
         target_motion: dict[str, Any] | None = None,
         target_feedforward: bool | None = None,
         observe_target_velocity: bool | None = None,
+        sensing_range_std: float | None = None,
+        sensing_bearing_std: float | None = None,
+        sensing_dropout: float | None = None,
+        sensing_delay: int | None = None,
+        actuator_tau: float | None = None,
     ) -> EnvConfig: ...
     def replace(self, **changes: Any) -> EnvConfig: ...
     @staticmethod
@@ -298,6 +308,16 @@ class EnvConfig:
     def target_feedforward(self) -> bool: ...
     @property
     def observe_target_velocity(self) -> bool: ...
+    @property
+    def sensing_range_std(self) -> float: ...
+    @property
+    def sensing_bearing_std(self) -> float: ...
+    @property
+    def sensing_dropout(self) -> float: ...
+    @property
+    def sensing_delay(self) -> int: ...
+    @property
+    def actuator_tau(self) -> float: ...
 
 @final
 class EnvBatch:

@@ -30,6 +30,7 @@ from typing import Any
 import encircle
 from encircle import analysis, atomic, extras
 from encircle.config import env_config
+from encircle.evaluation import PERTURBATION_FIELDS
 from encircle.tables import markdown_table
 
 DEFAULTS = encircle.EnvConfig()
@@ -101,9 +102,11 @@ def run_scenario(
     gif: bool = False,
     mp4: bool = False,
     target_feedforward: bool | None = None,
+    perturbations: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], list[Path]]:
     """Runs `scenario`, writes its metrics, figures and animations into the folder `out`
-    (created if needed), each file atomically.
+    (created if needed), each file atomically. `perturbations` are sensing and actuator
+    keywords of :class:`encircle.EnvConfig` (see :meth:`encircle.Scenario.run`).
 
     Returns the metrics (with the initial and final clockwise orderings added) and the files.
     """
@@ -118,6 +121,7 @@ def run_scenario(
         collision_radius=collision_radius,
         enclose_tolerance=enclose_tolerance,
         target_feedforward=target_feedforward,
+        **(perturbations or {}),
     )
     metrics = traj.metrics()
     metrics["scenario"] = scenario.name
@@ -210,6 +214,29 @@ def _add_target_feedforward(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_perturbation_options(parser: argparse.ArgumentParser) -> None:
+    """`--sensing-range-std` ... for the sensing and actuator perturbations
+    (`evaluation.PERTURBATION_FIELDS`),
+    with the units, meanings and defaults of the schema."""
+    fields = {
+        name: (default, unit, doc) for name, default, unit, doc in encircle.EnvConfig.fields()
+    }
+    for name in PERTURBATION_FIELDS:
+        default, unit, doc = fields[name]
+        unit_text = f" [{unit}]" if unit else ""
+        parser.add_argument(
+            "--" + name.replace("_", "-"),
+            type=type(default),
+            help=f"{doc}{unit_text}, default {default}",
+        )
+
+
+def _perturbations(args: argparse.Namespace) -> dict[str, Any]:
+    """The perturbation keywords given on the command line."""
+    values = {name: getattr(args, name) for name in PERTURBATION_FIELDS}
+    return {name: value for name, value in values.items() if value is not None}
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="encircle", description="Self-organizing multi-agent target enclosing."
@@ -231,6 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-avoidance", action="store_true", help="switch the repulsion off")
     run.add_argument("--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}")
     _add_target_feedforward(run)
+    _add_perturbation_options(run)
 
     evaluate = commands.add_parser(
         "eval", help="Monte Carlo collision-rate evaluation of a controller on seeded episodes"
@@ -285,6 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_target_feedforward(evaluate)
     evaluate.add_argument("--batch", type=_count(1), default=64, help="episodes simulated at once")
+    _add_perturbation_options(evaluate)
     _add_output_options(evaluate, None)
 
     _add_train_parser(commands)
@@ -364,6 +393,7 @@ def run_command(args: argparse.Namespace) -> list[Path]:
             gif=args.gif,
             mp4=args.mp4,
             target_feedforward=args.target_feedforward or None,
+            perturbations=_perturbations(args),
         )
     print(format_metrics({k: v for k, v in metrics.items() if k != "params"}))
     return _final_paths(written, staging, final)
@@ -392,6 +422,7 @@ def evaluate_command(args: argparse.Namespace) -> list[Path]:
             "obstacles": args.obstacles,
             "target_motion": args.target_motion,
             "target_feedforward": args.target_feedforward or None,
+            **_perturbations(args),
         },
     )
     with tqdm(total=len(seeds), desc=controller.name, unit="episode") as bar:

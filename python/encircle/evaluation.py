@@ -51,9 +51,24 @@ __all__ = [
 ANALYTIC = ("sliding-mode", "no-avoidance", "circular-formation")
 # The keywords of the safety filter, which an evaluation applies to any controller.
 FILTER_FIELDS = ("safety_filter", "filter_range", "filter_margin", "filter_gain")
-# The keywords of the world an episode runs in, which an evaluation applies to any controller
-# (a learned one keeps its observation, so `observe_target_velocity` is not among them).
-WORLD_FIELDS = ("target_motion", "target_feedforward", "obstacles", "schedule")
+# The keywords of sensing and actuator perturbations (`Scenario.run` takes them too).
+PERTURBATION_FIELDS = (
+    "sensing_range_std",
+    "sensing_bearing_std",
+    "sensing_dropout",
+    "sensing_delay",
+    "actuator_tau",
+)
+# The keywords of the world an episode runs in, which an evaluation applies to any controller,
+# learned ones included: the episodes' values replace those it was trained with (a learned one
+# keeps its observation, so `observe_target_velocity` is not among them).
+WORLD_FIELDS = (
+    "target_motion",
+    "target_feedforward",
+    "obstacles",
+    "schedule",
+    *PERTURBATION_FIELDS,
+)
 
 
 @dataclass(frozen=True)
@@ -142,7 +157,7 @@ def run_episodes(
     (``safety_filter``, ``filter_range``, ``filter_margin``, ``filter_gain``), which wraps any
     controller, the law or a policy, and the world (``WORLD_FIELDS``: the target's motion and
     the law's target feed-forward, ``obstacles``, the ``schedule`` of pursuers joining and
-    leaving). A learned controller keeps the rest of the configuration it was trained with
+    leaving, sensing noise, dropout and delay, the actuator lag). A learned controller keeps the rest of the configuration it was trained with
     (control mode, decision interval, residual scale, observation). ``progress`` is an
     optional callable taking the number of episodes just finished. ``threads`` are the
     engine's worker threads, as for

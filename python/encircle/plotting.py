@@ -453,6 +453,7 @@ class _Run:
     @property
     def target_moves(self) -> bool:
         return bool(np.any(self.target_states != self.target_states[0]))
+
     # (T+1, n): in the scene at each sample (a schedule's joiners and leavers), or None.
     active: np.ndarray | None = None
 

@@ -21,6 +21,7 @@ use crate::reward::RewardWeights;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
 use crate::schedule::{Event, Schedule};
+use crate::sensing::SensingConfig;
 use crate::target_motion::TargetMotion;
 
 /// Most neighbours an observation can list.
@@ -244,11 +245,24 @@ pub struct EnvConfig {
     /// `{time [s], join = k | leave = k | leave = [indices]}`. Default `None`: the
     /// scenario's (none for the built-ins but `join-leave`); `[]` is none.
     pub schedule: Option<Vec<Event>>,
+    /// Standard deviation of the Gaussian noise on every sensed range (neighbours, target)
+    /// [m], >= 0 ([`crate::sensing`]). Default 0 (exact).
+    pub sensing_range_std: f64,
+    /// Standard deviation of the Gaussian noise on every sensed bearing [rad], >= 0. Default 0.
+    pub sensing_bearing_std: f64,
+    /// Probability that one measurement (a neighbour, the target) is lost in a physics step,
+    /// in [0, 1]. Default 0.
+    pub sensing_dropout: f64,
+    /// Age of the measurements [physics steps]. Default 0.
+    pub sensing_delay: usize,
+    /// Time constant of the first-order actuator lag on the lateral acceleration [s], >= 0
+    /// ([`crate::actuator`]). Default 0: the paper's instantaneous actuator.
+    pub actuator_tau: f64,
 }
 
 /// Every field of [`EnvConfig`] with its unit and meaning, in declaration order, for
 /// generated documentation. The defaults come from [`EnvConfig::default`].
-pub const FIELDS: [(&str, &str, &str); 29] = [
+pub const FIELDS: [(&str, &str, &str); 34] = [
     (
         "scenario",
         "",
@@ -382,6 +396,31 @@ pub const FIELDS: [(&str, &str, &str); 29] = [
         "s",
         "pursuers joining and leaving: a list of {time, join = k | leave = k | leave = [indices]}; None = the scenario's",
     ),
+    (
+        "sensing_range_std",
+        "m",
+        "std of the Gaussian noise on each sensed range (neighbours, target); 0 = exact",
+    ),
+    (
+        "sensing_bearing_std",
+        "rad",
+        "std of the Gaussian noise on each sensed bearing (neighbours, target); 0 = exact",
+    ),
+    (
+        "sensing_dropout",
+        "",
+        "probability that one measurement (a neighbour, the target) is lost in a physics step",
+    ),
+    (
+        "sensing_delay",
+        "steps",
+        "age of the neighbour and target measurements in physics steps; own state is current",
+    ),
+    (
+        "actuator_tau",
+        "s",
+        "time constant of the first-order lag on the lateral acceleration; 0 = instantaneous",
+    ),
 ];
 
 impl Default for EnvConfig {
@@ -417,6 +456,11 @@ impl Default for EnvConfig {
             observe_target_velocity: false,
             obstacles: None,
             schedule: None,
+            sensing_range_std: 0.0,
+            sensing_bearing_std: 0.0,
+            sensing_dropout: 0.0,
+            sensing_delay: 0,
+            actuator_tau: 0.0,
         }
     }
 }
@@ -438,6 +482,8 @@ pub struct Resolved {
     pub safety: Option<SafetyFilter>,
     /// The checked schedule of joining and leaving pursuers, or `None`.
     pub schedule: Option<Schedule>,
+    /// The sensing perturbations.
+    pub sensing: SensingConfig,
 }
 
 impl Resolved {
@@ -550,6 +596,9 @@ impl EnvConfig {
         ] {
             require_positive(name, value)?;
         }
+        let sensing = self.sensing();
+        sensing.validate()?;
+        crate::actuator::validate_tau(self.actuator_tau)?;
         Ok(Resolved {
             scenario,
             control,
@@ -558,7 +607,18 @@ impl EnvConfig {
             reward,
             safety: self.safety_filter.map(|_| filter),
             schedule,
+            sensing,
         })
+    }
+
+    /// The sensing perturbations of the `sensing_*` fields.
+    pub fn sensing(&self) -> SensingConfig {
+        SensingConfig {
+            range_std: self.sensing_range_std,
+            bearing_std: self.sensing_bearing_std,
+            dropout: self.sensing_dropout,
+            delay: self.sensing_delay,
+        }
     }
 
     /// The configuration as TOML text that [`EnvConfig::from_toml`] reads back to an equal one.

@@ -35,6 +35,10 @@
 //! point would be as close to collision as the disc is, so obs_dim and the meaning of a slot
 //! do not change; the law's entries 3 to 7 know nothing of obstacles.
 //!
+//! Everything about the target and the other pursuers is what the pursuer senses: the truth by
+//! default, else with the noise, dropout and delay of [`crate::sensing`] (the same picture the
+//! law uses). Rewards are computed from the true state.
+//!
 //! **Snapshots.** [`EnvBatch::snapshot`] turns the batch mid-episode into versioned bytes and
 //! [`EnvBatch::restore`] puts a batch of the same configuration back into that state, so that
 //! it steps to the same bits as the original ([`snapshot`] says what is kept and checked).
@@ -486,6 +490,8 @@ impl EnvBatch {
             target_motion: resolved.scenario.target_motion.clone(),
             target_feedforward: config.target_feedforward,
             schedule: resolved.schedule.clone(),
+            sensing: resolved.sensing,
+            actuator_tau: config.actuator_tau,
         })?;
         let cells = num_envs * resolved.num_pursuers();
         Ok(Self {
@@ -717,8 +723,8 @@ struct Observation {
     target_velocity: bool,
 }
 
-/// Writes every pursuer's observation (zeros for inactive ones) from the world's state at its
-/// last evaluation.
+/// Writes every pursuer's observation (zeros for inactive ones) from what it sensed at the
+/// world's last evaluation (the true state unless sensing is perturbed, [`crate::sensing`]).
 fn write_observations(world: &World, p: &GuidanceParams, what: Observation, out: &mut [f32]) {
     let k = what.neighbours;
     let extra = if what.target_velocity {
@@ -729,7 +735,6 @@ fn write_observations(world: &World, p: &GuidanceParams, what: Observation, out:
     let d = obs_dim(k) + extra;
     let n = world.x().len();
     let target = world.target();
-    let rel = world.relative();
     let (x, y, heading) = (world.x(), world.y(), world.heading());
     let obstacles = world.sensed_obstacles();
     for (i, o) in out.chunks_exact_mut(d).enumerate().take(n) {
@@ -737,18 +742,18 @@ fn write_observations(world: &World, p: &GuidanceParams, what: Observation, out:
         if !world.active()[i] {
             continue;
         }
-        let own = &rel[i];
+        let own = &world.sensed_own(i);
         let (sin_s, cos_s) = own.bearing.sin_cos();
         o[0] =
             (own.range_error(p.radius) / p.radius).clamp(-OBS_RANGE_LIMIT, OBS_RANGE_LIMIT) as f32;
         o[1] = cos_s as f32;
         o[2] = sin_s as f32;
         if let Some(j) = world.nearest()[i] {
-            let j = j as usize;
+            let c = world.sensed(i, j as usize);
             o[3] = 1.0;
-            o[4] = (radial_separation(own, &rel[j]) / p.sensing_range) as f32;
-            o[5] = (angular_spacing(own, &rel[j]) / std::f64::consts::PI) as f32;
-            o[6] = (distance_squared(x[i], y[i], x[j], y[j]).sqrt() / p.sensing_range) as f32;
+            o[4] = (radial_separation(own, &c.rel) / p.sensing_range) as f32;
+            o[5] = (angular_spacing(own, &c.rel) / std::f64::consts::PI) as f32;
+            o[6] = (distance_squared(x[i], y[i], c.x, c.y).sqrt() / p.sensing_range) as f32;
         }
         o[7] = (world.law_accel()[i] / p.accel_max) as f32;
         let (sin_h, cos_h) = heading[i].sin_cos();
@@ -774,7 +779,10 @@ fn write_observations(world: &World, p: &GuidanceParams, what: Observation, out:
                 best[slot] = (dist_sq, j);
             }
         };
-        world.for_each_candidate(i, |j| insert(distance_squared(x[i], y[i], x[j], y[j]), j));
+        world.for_each_sensed(i, |j| {
+            let s = world.sensed(i, j);
+            insert(distance_squared(x[i], y[i], s.x, s.y), j)
+        });
         // Obstacles after the pursuers (index n + k), by the distance to their edge.
         for (k, disc) in obstacles.iter().enumerate() {
             let edge = disc.clearance(x[i], y[i]).max(0.0);
@@ -786,7 +794,8 @@ fn write_observations(world: &World, p: &GuidanceParams, what: Observation, out:
             .filter(|(_, b)| b.1 != usize::MAX)
         {
             let ((dx, dy), other_heading) = if j < n {
-                ((x[j] - x[i], y[j] - y[i]), heading[j])
+                let s = world.sensed(i, j);
+                ((s.x - x[i], s.y - y[i]), s.heading)
             } else {
                 // The disc's nearest point, in the direction of its centre.
                 let disc = &obstacles[j - n];

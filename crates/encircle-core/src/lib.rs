@@ -17,6 +17,8 @@
 //! | [`formation`] | the circular-formation law of Sepulchre, Paley & Leonard (a second baseline) |
 //! | [`safety`] | the decentralised escape-circle safety filter |
 //! | [`obstacles`] | dynamic obstacles: discs on lines or circles, their random draw |
+//! | [`sensing`] | what each pursuer perceives: sensing noise, dropout, delay |
+//! | [`actuator`] | the first-order actuator lag on the lateral acceleration |
 //! | [`scenario`] | built-in and TOML scenarios, seeded random initial conditions |
 //! | [`target_motion`] | the target's motion: constant velocity, waypoints, evasive |
 //! | [`schedule`] | pursuers joining and leaving mid-episode |
@@ -41,6 +43,7 @@
 // hide that more than they help.
 #![allow(clippy::needless_range_loop)]
 
+pub mod actuator;
 pub mod batch;
 pub mod config;
 pub mod control;
@@ -58,6 +61,7 @@ pub mod reward;
 pub mod safety;
 pub mod scenario;
 pub mod schedule;
+pub mod sensing;
 pub mod target_motion;
 pub mod trajectory;
 

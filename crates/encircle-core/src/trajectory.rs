@@ -17,6 +17,7 @@ use crate::neighbours::SearchMethod;
 use crate::obstacles::Obstacle;
 use crate::scenario::{require_coordinates, MAX_COORDINATE};
 use crate::schedule::Schedule;
+use crate::sensing::SensingConfig;
 use crate::target_motion::TargetMotion;
 
 /// Options of [`simulate`] besides the law's parameters.
@@ -36,6 +37,13 @@ pub struct SimOptions {
     pub target_motion: Option<TargetMotion>,
     /// The target feed-forward of the law ([`crate::guidance`]). Default: [`EnvConfig`]'s.
     pub target_feedforward: bool,
+    /// Sensing noise, dropout and delay ([`crate::sensing`]). Default exact.
+    pub sensing: SensingConfig,
+    /// Time constant of the actuator lag [s] ([`crate::actuator`]). Default 0 (none).
+    pub actuator_tau: f64,
+    /// Seed of the sensing stream (stream 0, as [`crate::scenario::Scenario::initial_states`]
+    /// draws with environment 0's). Default 0.
+    pub seed: u64,
 }
 
 impl SimOptions {
@@ -50,6 +58,9 @@ impl SimOptions {
             search: SearchMethod::Auto,
             target_motion: None,
             target_feedforward: d.target_feedforward,
+            sensing: SensingConfig::default(),
+            actuator_tau: d.actuator_tau,
+            seed: 0,
         }
     }
 }
@@ -231,9 +242,13 @@ pub fn simulate_scheduled(
         target_motion: options.target_motion,
         target_feedforward: options.target_feedforward,
         schedule,
+        sensing: options.sensing,
+        actuator_tau: options.actuator_tau,
         ..BatchConfig::analytic(1, n, params)
     };
     let mut sim = BatchSim::new(config)?;
+    sim.seed_env(0, options.seed, 0)?;
+    // After seeding: a schedule draws its joiners from the stream its caller hands in.
     if let Some(rng) = rng {
         sim.set_rng(0, rng);
     }

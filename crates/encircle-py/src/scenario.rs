@@ -5,6 +5,7 @@ use encircle_core::scenario::{Scenario, BUILTIN};
 use encircle_core::EncircleError;
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use pythonize::{depythonize, pythonize};
 
 use crate::error::{detached_interruptible, guarded, PyEncircleError};
@@ -156,8 +157,11 @@ impl PyScenario {
     /// and `enclose_tolerance` [m] set the metrics (None: the defaults of `EnvConfig`). Ctrl-C
     /// interrupts it. The target moves as the scenario's `target_motion` says;
     /// `target_feedforward` gives the law its velocity (docs/moving-target.md; None: the
-    /// default of `EnvConfig`).
-    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=None, enclose_tolerance=None, target_feedforward=None))]
+    /// default of `EnvConfig`). `perturbations` are the `EnvConfig` keywords of sensing and
+    /// actuator (`sensing_range_std`, `sensing_bearing_std`, `sensing_dropout`,
+    /// `sensing_delay`, `actuator_tau`; None: their defaults, off); the sensing stream is
+    /// seeded with `seed`.
+    #[pyo3(signature = (*, seed=0, duration=None, dt=None, collision_radius=None, enclose_tolerance=None, target_feedforward=None, **perturbations))]
     #[allow(clippy::too_many_arguments)]
     fn run(
         &self,
@@ -168,9 +172,11 @@ impl PyScenario {
         collision_radius: Option<f64>,
         enclose_tolerance: Option<f64>,
         target_feedforward: Option<bool>,
+        perturbations: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyTrajectory> {
         use encircle_core::schedule::Schedule;
         use encircle_core::trajectory::{simulate_scheduled, steps_for, SimOptions};
+        let perturbed = crate::config::perturbations(py, "Scenario.run", perturbations)?;
         guarded(|| {
             let s = self.0.clone();
             let dt = dt.unwrap_or(s.dt);
@@ -182,6 +188,9 @@ impl PyScenario {
                 enclose_tolerance: enclose_tolerance.unwrap_or(defaults.enclose_tolerance),
                 target_motion: s.target_motion.clone(),
                 target_feedforward: target_feedforward.unwrap_or(defaults.target_feedforward),
+                sensing: perturbed.sensing(),
+                actuator_tau: perturbed.actuator_tau,
+                seed,
                 ..defaults
             };
             // The scenario's schedule acts within the run's duration.

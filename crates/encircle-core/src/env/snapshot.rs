@@ -2,8 +2,10 @@
 //!
 //! A snapshot holds everything that determines the batch's future: every world (positions,
 //! headings, target, the last sensing and law evaluation, the metrics accumulators, the
-//! simulated time and step count, the position of its random stream, its obstacles, its
-//! progress through the schedule of joining and leaving pursuers), which pursuers are in
+//! simulated time and step count, the positions of its random streams, its obstacles, its
+//! progress through the schedule of joining and leaving pursuers, the actuator lag's state
+//! and, with perturbed sensing, the past states, perceived targets and each pursuer's last
+//! picture of the swarm, [`crate::sensing::Perception`]), which pursuers are in
 //! their episode, the decisions taken, the last outputs (observations, rewards, flags,
 //! `final_obs`), the configuration (as TOML, which round-trips every float exactly) and the
 //! autoreset mode. A batch restored from it steps to the same bits as the original.
@@ -26,8 +28,9 @@ const MAGIC: [u8; 8] = *b"encircle";
 
 /// The format version this build writes and reads. 2: worlds carry the target's motion
 /// state ([`crate::target_motion`]), their obstacles and the per-pursuer obstacle-collision
-/// flags and times ([`crate::obstacles`]), and their progress through the schedule of joining
-/// and leaving pursuers ([`crate::schedule`]).
+/// flags and times ([`crate::obstacles`]), their progress through the schedule of joining
+/// and leaving pursuers ([`crate::schedule`]), the actuator lag's state
+/// ([`crate::actuator`]) and the sensing state ([`crate::sensing`]).
 pub const SNAPSHOT_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
