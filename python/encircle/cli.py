@@ -198,7 +198,9 @@ def _add_run_options(parser: argparse.ArgumentParser, out: Path, *, gif: bool) -
 def _add_perturbation_options(parser: argparse.ArgumentParser) -> None:
     """`--sensing-range-std` ... for the world's perturbations (`evaluation.WORLD_FIELDS`),
     with the units, meanings and defaults of the schema."""
-    fields = {name: (default, unit, doc) for name, default, unit, doc in encircle.EnvConfig.fields()}
+    fields = {
+        name: (default, unit, doc) for name, default, unit, doc in encircle.EnvConfig.fields()
+    }
     for name in WORLD_FIELDS:
         default, unit, doc = fields[name]
         unit_text = f" [{unit}]" if unit else ""

@@ -1098,7 +1098,11 @@ mod tests {
     /// arithmetic on the same numbers.
     #[test]
     fn the_perceived_path_without_perturbations_is_the_exact_path() {
-        let scenario = Scenario::builtin("random-annulus").unwrap();
+        // 12 pursuers from seed 2 come within each other's sensing range.
+        let scenario = Scenario::builtin("random-annulus")
+            .unwrap()
+            .with_num_pursuers(12)
+            .unwrap();
         let n = scenario.num_pursuers();
         for law in [LawKind::SlidingMode, LawKind::CircularFormation] {
             let config = BatchConfig {
@@ -1116,7 +1120,7 @@ mod tests {
             }
             for sim in [&mut exact, &mut forced] {
                 for e in 0..2 {
-                    sim.seed_env(e, 4, e as u64).unwrap();
+                    sim.seed_env(e, 2, e as u64).unwrap();
                     sim.reset_env_from(e, &scenario).unwrap();
                 }
                 sim.step(None, 3000).unwrap();

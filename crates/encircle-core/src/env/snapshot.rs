@@ -288,8 +288,8 @@ mod tests {
         };
         assert!(message(&mut env, &mut out, b"pickle").contains("not an encircle env snapshot"));
         let mut future = bytes.clone();
-        future[MAGIC.len()] = 2;
-        assert!(message(&mut env, &mut out, &future).contains("format version 2"));
+        future[MAGIC.len()] = 3;
+        assert!(message(&mut env, &mut out, &future).contains("format version 3"));
         // Every truncation and every flipped byte is an error or a valid state, never a panic.
         for cut in 0..bytes.len() {
             assert!(env.restore(&bytes[..cut], &mut out.view()).is_err());
