@@ -140,6 +140,11 @@ FIELD_CASES = {
     "filter_range": (FILTERED_BASE, 30.0, 0.0),
     "filter_margin": (FILTERED_BASE, 10.0, -1.0),
     "filter_gain": (FILTERED_BASE, 0.5, float("nan")),
+    "sensing_range_std": (ENCOUNTER_BASE, 1.0, -1.0),
+    "sensing_bearing_std": (ENCOUNTER_BASE, 0.02, float("nan")),
+    "sensing_dropout": (ENCOUNTER_BASE, 0.3, 1.5),
+    "sensing_delay": (ENCOUNTER_BASE, 5, -1),
+    "actuator_tau": (ENCOUNTER_BASE, 0.2, float("inf")),
 }
 
 

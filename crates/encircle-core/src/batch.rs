@@ -647,12 +647,12 @@ impl World {
     /// Calls `f(j)` for every pursuer j that P_i may sense within the search cell (>= r_s):
     /// [`World::for_each_candidate`] when sensing is exact, else every pursuer P_i saw at the
     /// last sensing (perceived positions may lie outside the grid's cells).
-    pub fn for_each_sensed(&self, i: usize, mut f: impl FnMut(usize)) {
+    pub fn for_each_sensed(&self, i: usize, f: impl FnMut(usize)) {
         match &self.perception {
             None => self.for_each_candidate(i, f),
             Some(p) => (0..self.x.len())
                 .filter(|&j| p.perceived(i, j).is_some())
-                .for_each(|j| f(j)),
+                .for_each(f),
         }
     }
 

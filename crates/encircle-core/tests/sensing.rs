@@ -7,6 +7,9 @@ use encircle_core::control::ControlMode;
 use encircle_core::env::{EnvBatch, OutputBuffers};
 use encircle_core::kinematics::wrap_angle;
 
+/// A keyword's name and how to set it.
+type Change = fn(&mut EnvConfig);
+
 fn config(change: impl FnOnce(&mut EnvConfig)) -> EnvConfig {
     let mut c = EnvConfig {
         n_pursuers: Some(6),
@@ -76,7 +79,7 @@ fn each_keyword_acts_and_leaves_the_start_alone() {
         .map(|m| m.repulsion_steps)
         .sum();
     assert!(repulsion > 0, "the episode must have neighbours in range");
-    let changes: [(&str, fn(&mut EnvConfig)); 5] = [
+    let changes: [(&str, Change); 5] = [
         ("sensing_range_std", |c| c.sensing_range_std = 1.0),
         ("sensing_bearing_std", |c| c.sensing_bearing_std = 0.01),
         ("sensing_dropout", |c| c.sensing_dropout = 0.2),
@@ -184,7 +187,7 @@ fn the_lag_turns_the_pursuer_by_the_analytic_heading() {
 
 #[test]
 fn bad_values_name_the_keyword() {
-    let cases: [(&str, fn(&mut EnvConfig)); 5] = [
+    let cases: [(&str, Change); 5] = [
         ("sensing_range_std", |c| c.sensing_range_std = -0.1),
         ("sensing_bearing_std", |c| c.sensing_bearing_std = f64::NAN),
         ("sensing_dropout", |c| c.sensing_dropout = 1.01),
