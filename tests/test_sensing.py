@@ -15,7 +15,7 @@ import pytest
 
 import encircle
 from encircle import BatchEnv, cli, encircle_v1, evaluation
-from encircle.evaluation import WORLD_FIELDS
+from encircle.evaluation import PERTURBATION_FIELDS
 
 # One value of each keyword that acts.
 ON = {
@@ -43,9 +43,9 @@ def batch_run(decisions: int = 120, **kw: object) -> tuple[np.ndarray, np.ndarra
 
 def test_off_by_default_and_bad_values_are_typed_errors():
     config = encircle.EnvConfig()
-    assert set(WORLD_FIELDS) == set(ON)
-    assert all(getattr(config, name) == 0 for name in WORLD_FIELDS)
-    assert encircle.EnvConfig(**dict.fromkeys(WORLD_FIELDS, 0)) == config
+    assert set(PERTURBATION_FIELDS) == set(ON)
+    assert all(getattr(config, name) == 0 for name in PERTURBATION_FIELDS)
+    assert encircle.EnvConfig(**dict.fromkeys(PERTURBATION_FIELDS, 0)) == config
     for name, bad in [
         ("sensing_range_std", -1.0),
         ("sensing_bearing_std", float("nan")),
@@ -57,7 +57,7 @@ def test_off_by_default_and_bad_values_are_typed_errors():
             encircle.EnvConfig(**{name: bad})
     on = encircle.EnvConfig(**ON)
     assert encircle.EnvConfig.from_toml(on.to_toml()) == on
-    assert {name: getattr(on, name) for name in WORLD_FIELDS} == ON
+    assert {name: getattr(on, name) for name in PERTURBATION_FIELDS} == ON
 
 
 def test_each_keyword_acts_in_the_batch_env_and_leaves_the_start_alone():
@@ -146,7 +146,7 @@ def test_world_fields_reach_a_learned_controller():
     kw = {"n_pursuers": 6, "max_time": 20.0}
     episodes = encircle.EnvConfig(**kw, **ON)
     config = evaluation.controller_config(controller, episodes)
-    assert {name: getattr(config, name) for name in WORLD_FIELDS} == ON
+    assert {name: getattr(config, name) for name in PERTURBATION_FIELDS} == ON
     plain = evaluation.run_episodes(controller, [0, 1], **kw)
     for name, value in ON.items():
         perturbed = evaluation.run_episodes(controller, [0, 1], **kw, **{name: value})

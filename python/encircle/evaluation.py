@@ -157,10 +157,10 @@ def run_episodes(
     (``safety_filter``, ``filter_range``, ``filter_margin``, ``filter_gain``), which wraps any
     controller, the law or a policy, and the world (``WORLD_FIELDS``: the target's motion and
     the law's target feed-forward, ``obstacles``, the ``schedule`` of pursuers joining and
-    leaving, sensing noise, dropout and delay, the actuator lag). A learned controller keeps the rest of the configuration it was trained with
-    (control mode, decision interval, residual scale, observation). ``progress`` is an
-    optional callable taking the number of episodes just finished. ``threads`` are the
-    engine's worker threads, as for
+    leaving, sensing noise, dropout and delay, the actuator lag). A learned controller keeps
+    the rest of the configuration it was trained with (control mode, decision interval,
+    residual scale, observation). ``progress`` is an optional callable taking the number of
+    episodes just finished. ``threads`` are the engine's worker threads, as for
     :class:`encircle.BatchEnv` (a training run passes its ``env_threads``).
     """
     episodes = env_config("run_episodes", config, changes)
