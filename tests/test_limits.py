@@ -4,6 +4,7 @@ before allocating, every scenario field is checked, long calls answer Ctrl-C."""
 from __future__ import annotations
 
 import _thread
+import signal
 import subprocess
 import sys
 import threading
@@ -168,7 +169,17 @@ def _interrupt_soon(delay: float) -> threading.Timer:
     return timer
 
 
+@pytest.fixture
+def python_sigint():
+    """Python's own SIGINT handler for the test: a process started in the background by a
+    non-interactive shell inherits SIGINT ignored, and `interrupt_main` then does nothing."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
 @pytest.mark.parametrize("call", ["simulate", "run"])
+@pytest.mark.usefixtures("python_sigint")
 def test_long_calls_answer_ctrl_c(call: str) -> None:
     # 200 pursuers for 100000 steps take far longer than the test waits.
     scenario = encircle.Scenario("random-annulus").with_n_pursuers(200)
