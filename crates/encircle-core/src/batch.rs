@@ -535,6 +535,9 @@ impl World {
 
     /// The law's command for active pursuer `i` at the last sensing, on what P_i perceives,
     /// with the target feed-forward when `feedforward`.
+    // Called once per pursuer and physics step; left out of line, the call and its two
+    // branches cost 29 instructions per agent-step (benchmarks/instructions.py).
+    #[inline(always)]
     fn command(&self, law: &dyn GuidanceLaw, feedforward: bool, i: usize) -> Command {
         let (swarm, seen) = match &self.perception {
             None => (&self.rel[..], &self.active[..]),
