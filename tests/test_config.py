@@ -323,3 +323,20 @@ def _restated_defaults() -> list[str]:
 
 def test_no_default_is_restated_outside_the_schema():
     assert _restated_defaults() == []
+
+
+def test_every_command_line_option_parses_its_value():
+    """`config.add_arguments` makes one option per scalar keyword; the table-valued ones
+    (target motion, obstacles, schedule) are left to scenario files, never an option whose type
+    cannot read a string."""
+    import argparse
+
+    from encircle import config as config_module
+
+    parser = argparse.ArgumentParser()
+    config_module.add_arguments(parser)
+    dests = {a.dest: a for a in parser._actions}
+    assert not {"target_motion", "obstacles", "schedule"} & set(dests)
+    assert all(a.type is not type(None) for a in dests.values())
+    args = parser.parse_args(["--sensing-delay", "5", "--actuator-tau", "0.2"])
+    assert config_module.from_arguments(args) == {"sensing_delay": 5, "actuator_tau": 0.2}

@@ -24,7 +24,7 @@ _OPTIONAL_TYPES: dict[str, type] = {
     "filter_margin": float,
 }
 # Keywords that take objects rather than one number or string.
-_OBJECTS = ("params", "control", "target_motion")
+_OBJECTS = ("params", "control", "target_motion", "obstacles", "schedule")
 # Keywords that take one of a few names.
 _CHOICES = {
     "on_collision": ("terminate", "end", "penalize"),
