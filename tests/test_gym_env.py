@@ -109,3 +109,26 @@ def test_registration_is_cheap_and_optional():
         "import sys\nsys.modules['gymnasium'] = None\n"
         "import encircle\nencircle.Scenario('paper-six').run(duration=0.1)"
     )
+
+
+def test_a_schedule_in_the_single_agent_env():
+    """Under a schedule the joiners follow the law, the learner's episode ends when it is
+    removed, and a learner that would only join later is refused."""
+    schedule = [{"time": 1.0, "join": 2}, {"time": 2.5, "leave": [2]}]
+    kw = {"scenario": "join-leave", "max_time": 5.0, "schedule": schedule}
+    check_env(EncircleGymEnv(**kw), skip_render_check=True)
+    env = EncircleGymEnv(learner=2, **kw)
+    assert env.config.control == ["residual" if i == 2 else "analytic" for i in range(6)]
+    env.reset(seed=0)
+    parallel = env.parallel_env
+    ends = []
+    for _ in range(10):  # decisions of 0.25 s
+        _obs, _reward, terminated, truncated, info = env.step(np.zeros(1, dtype=np.float32))
+        ends.append((terminated, truncated, info["left"]))
+        if terminated or truncated:
+            break
+    # Leaves at 2.5 s, the end of decision 10, with the joiners in the scene since 1 s.
+    assert ends == [(False, False, False)] * 9 + [(True, False, True)]
+    assert len(parallel.agents) == 5
+    with pytest.raises(ConfigError, match=r"`learner` = 4 .*\[0, 4\) \(the other 2 join later\)"):
+        EncircleGymEnv(learner=4, **kw)

@@ -151,3 +151,57 @@ def test_world_fields_reach_a_learned_controller():
     for name, value in ON.items():
         perturbed = evaluation.run_episodes(controller, [0, 1], **kw, **{name: value})
         assert perturbed != plain, name
+
+
+# The scenario-file table and key of each keyword.
+TABLES = {
+    "sensing_range_std": ("sensing", "range_std"),
+    "sensing_bearing_std": ("sensing", "bearing_std"),
+    "sensing_dropout": ("sensing", "dropout"),
+    "sensing_delay": ("sensing", "delay"),
+    "actuator_tau": ("actuator", "tau"),
+}
+
+
+def scenario_with(table: str, key: str, value: object) -> encircle.Scenario:
+    n = EPISODE["n_pursuers"]
+    return encircle.Scenario.from_toml(
+        f"name = 'perturbed'\n[random_annulus]\nn = {n}\n[{table}]\n{key} = {value}\n"
+    )
+
+
+def test_scenario_tables_act_as_the_keywords():
+    """A `[sensing]` or `[actuator]` table in a scenario file does what the keyword does, in
+    the RL env and in `Scenario.run`; giving both is refused, naming the keyword."""
+    assert set(TABLES) == set(ON)
+    annulus = encircle.Scenario("random-annulus").with_n_pursuers(EPISODE["n_pursuers"])
+    assert annulus.sensing == {"range_std": 0.0, "bearing_std": 0.0, "dropout": 0.0, "delay": 0}
+    assert annulus.actuator_tau == 0.0
+    for name, value in ON.items():
+        table, key = TABLES[name]
+        scenario = scenario_with(table, key, value)
+        assert (scenario.sensing[key] if table == "sensing" else scenario.actuator_tau) == value
+        assert encircle.Scenario.from_toml(scenario.to_toml()) == scenario
+        env = BatchEnv(1, scenario=scenario)
+        env.reset(seed=SEED)
+        keyword = BatchEnv(1, scenario=annulus, **{name: value})
+        keyword.reset(seed=SEED)
+        for _ in range(40):
+            zeros = np.zeros((1, env.n_pursuers))
+            assert np.array_equal(env.step(zeros)[0], keyword.step(zeros)[0]), name
+        traj = scenario.run(duration=30.0, seed=SEED)
+        np.testing.assert_array_equal(
+            traj.states, annulus.run(duration=30.0, seed=SEED, **{name: value}).states
+        )
+        assert not np.array_equal(traj.states, annulus.run(duration=30.0, seed=SEED).states)
+        with pytest.raises(encircle.ConfigError, match=rf"`{name}`.*`\[{table}\]` table"):
+            BatchEnv(1, scenario=scenario, **{name: value})
+        with pytest.raises(encircle.ConfigError, match=rf"`{name}`.*`\[{table}\]` table"):
+            scenario.run(duration=1.0, **{name: value})
+    # The other kind of perturbation combines.
+    lagged = scenario_with("actuator", "tau", 0.2)
+    BatchEnv(1, scenario=lagged, sensing_delay=5).reset(seed=0)
+    with pytest.raises(encircle.ConfigError, match="sensing_dropout"):
+        scenario_with("sensing", "dropout", 1.5)
+    with pytest.raises(encircle.ScenarioError, match="noise"):
+        scenario_with("sensing", "noise", 1.0)

@@ -120,6 +120,30 @@ def test_eval_and_run_take_the_keywords(tmp_path, capsys):
     assert metrics["tracking_error"] is not None
 
 
+def test_run_takes_a_target_motion(tmp_path, capsys):
+    """`encircle run --target-motion` moves the target of any scenario, as
+    `Scenario.with_target_motion` does; a target with its own velocity refuses a second one."""
+    paper = encircle.Scenario("paper-six")
+    moved = paper.with_target_motion(CV)
+    assert moved.target_motion == {**CV, "kind": "constant-velocity"}
+    assert moved.with_target_motion(None) == paper
+    with pytest.raises(encircle.ConfigError, match="target_motion"):
+        paper.with_target_motion({"kind": "constant-velocity", "speed": 2.0, "heading": 0.0})
+    drifting = encircle.Scenario.from_toml(
+        "[target]\nx = 0.0\ny = 0.0\nvx = 1.0\n[random_annulus]\nn = 3\n", "drift.toml"
+    )
+    with pytest.raises(encircle.ConfigError, match=r"target_motion.*own velocity"):
+        drifting.with_target_motion(CV)
+    args = ["run", "paper-six", "--duration", "2", "--out", str(tmp_path)]
+    assert cli.main([*args, "--target-motion", json.dumps(CV).replace(":", " =")]) == 0
+    metrics = json.loads((tmp_path / "paper-six" / "metrics.json").read_text())
+    effort = metrics["mean_effort_l1"]
+    assert effort == moved.run(duration=2.0).metrics()["mean_effort_l1"]
+    assert effort != paper.run(duration=2.0).metrics()["mean_effort_l1"]
+    assert cli.main([*args, "--overwrite", "--target-motion", "{kind = 'nope'}"]) == 2
+    assert "invalid parameter `target_motion`" in capsys.readouterr().err
+
+
 def test_plots_draw_the_target_path(tmp_path):
     pytest.importorskip("matplotlib")
     from encircle import plotting

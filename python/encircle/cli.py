@@ -205,6 +205,15 @@ def _add_run_options(parser: argparse.ArgumentParser, out: Path, *, gif: bool) -
     )
 
 
+def _add_target_motion(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--target-motion",
+        type=_toml_value,
+        help='how the target moves, a TOML table such as \'{kind = "constant-velocity", '
+        "speed = 0.2, heading = 0.0}' (speeds in units of v; default the scenario's)",
+    )
+
+
 def _add_target_feedforward(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--target-feedforward",
@@ -257,6 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--accel-max", type=float, help="saturation a_max [m/s^2]")
     run.add_argument("--no-avoidance", action="store_true", help="switch the repulsion off")
     run.add_argument("--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}")
+    _add_target_motion(run)
     _add_target_feedforward(run)
     _add_perturbation_options(run)
 
@@ -305,12 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument(
         "--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}"
     )
-    evaluate.add_argument(
-        "--target-motion",
-        type=_toml_value,
-        help='how the target moves, a TOML table such as \'{kind = "constant-velocity", '
-        "speed = 0.2, heading = 0.0}' (speeds in units of v; default the scenario's)",
-    )
+    _add_target_motion(evaluate)
     _add_target_feedforward(evaluate)
     evaluate.add_argument("--batch", type=_count(1), default=64, help="episodes simulated at once")
     _add_perturbation_options(evaluate)
@@ -380,6 +385,8 @@ def run_command(args: argparse.Namespace) -> list[Path]:
         scenario = scenario.with_params(scenario.params.replace(**changes))
     if args.obstacles is not None:
         scenario = scenario.with_obstacles(args.obstacles)
+    if args.target_motion is not None:
+        scenario = scenario.with_target_motion(args.target_motion)
     final = args.out / scenario.name
     with atomic.output_folder(final, overwrite=args.overwrite) as staging:
         metrics, written = run_scenario(

@@ -4,7 +4,9 @@ A single-agent ``gymnasium.Env`` over the PettingZoo environment (see
 ``help(encircle.parallel_env)`` for the observation, reward and episode end): pursuer
 ``learner`` takes the action in the configured ``control`` mode (default ``"residual"``), every
 other pursuer is driven by the analytic law. Its episode ends when the learner's does: it is
-terminated by a collision (``on_collision`` "terminate" or "end") and truncated at ``max_time``.
+terminated by a collision (``on_collision`` "terminate" or "end") or when a ``schedule``
+removes it (``info["left"]``), and truncated at ``max_time``. Under a schedule the learner is
+one of the pursuers present at the reset; the joiners follow the law.
 
 ``import encircle`` registers the id (when gymnasium is installed);
 ``gymnasium.make_vec("encircle/Encircle-v0", num_envs=E)`` vectorises it. The physics runs in
@@ -56,12 +58,17 @@ class EncircleGymEnv(gymnasium.Env):
                 "`control` = 'analytic' leaves the learner nothing to do; expected 'residual' "
                 "or 'direct'"
             )
+        # The learner must be there from the reset: a pursuer that joins later has no first
+        # observation to return. Joiners and the rest follow the law.
         n = config.resolved_scenario.n_pursuers
         if isinstance(learner, bool) or not isinstance(learner, int) or not 0 <= learner < n:
+            joiners = config.max_num_agents - n
+            also = f" (the other {joiners} join later)" if joiners else ""
             raise ConfigError(
-                f"`learner` = {learner!r} is not a pursuer; expected an integer in [0, {n})"
+                f"`learner` = {learner!r} is not a pursuer present from the start; expected an "
+                f"integer in [0, {n}){also}"
             )
-        control = ["analytic"] * n
+        control = ["analytic"] * config.max_num_agents
         control[learner] = mode
         self._env = EncircleParallelEnv(
             render_mode=render_mode, config=config.replace(control=control)

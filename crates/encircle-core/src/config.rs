@@ -482,8 +482,10 @@ pub struct Resolved {
     pub safety: Option<SafetyFilter>,
     /// The checked schedule of joining and leaving pursuers, or `None`.
     pub schedule: Option<Schedule>,
-    /// The sensing perturbations.
+    /// The sensing perturbations: the `sensing_*` keywords or the scenario's `[sensing]` table.
     pub sensing: SensingConfig,
+    /// Time constant of the actuator lag [s]: `actuator_tau` or the scenario's `[actuator]`.
+    pub actuator_tau: f64,
 }
 
 impl Resolved {
@@ -599,6 +601,7 @@ impl EnvConfig {
         let sensing = self.sensing();
         sensing.validate()?;
         crate::actuator::validate_tau(self.actuator_tau)?;
+        let (sensing, actuator_tau) = scenario.perturbations(sensing, self.actuator_tau)?;
         Ok(Resolved {
             scenario,
             control,
@@ -608,6 +611,7 @@ impl EnvConfig {
             safety: self.safety_filter.map(|_| filter),
             schedule,
             sensing,
+            actuator_tau,
         })
     }
 

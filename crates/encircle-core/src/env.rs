@@ -491,7 +491,7 @@ impl EnvBatch {
             target_feedforward: config.target_feedforward,
             schedule: resolved.schedule.clone(),
             sensing: resolved.sensing,
-            actuator_tau: config.actuator_tau,
+            actuator_tau: resolved.actuator_tau,
         })?;
         let cells = num_envs * resolved.num_pursuers();
         Ok(Self {

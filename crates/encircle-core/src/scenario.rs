@@ -44,6 +44,13 @@
 //! `speed` (in units of v) and `motion = "line"` or `"circle"`, drawn at each reset, or
 //! `list = [{radius, x, y, vx, vy}, {radius, cx, cy, orbit_radius, angular_speed, phase}]`.
 //!
+//! A `[sensing]` table perturbs what the pursuers sense ([`crate::sensing`]): `range_std` [m],
+//! `bearing_std` [rad], `dropout` (a probability) and `delay` [physics steps]; an `[actuator]`
+//! table gives their lateral acceleration a first-order lag `tau` [s] ([`crate::actuator`]).
+//! Both default to the paper's exact sensing and instantaneous actuator, and they act in the
+//! RL environments and in `encircle run` alike; the `EnvConfig` keywords `sensing_*` and
+//! `actuator_tau` set the same things, so giving both is refused.
+//!
 //! Every field is checked: `name` is an identifier (letters, digits, `_` and `-`, at most 64
 //! characters: it names output folders, never a path), `dt <= duration` (a run has at least one
 //! step), intervals are `[min, max]` with exactly two finite numbers, `min <= max` and a finite
@@ -64,6 +71,7 @@ use crate::guidance::GuidanceParams;
 use crate::kinematics::{wrap_angle, PursuerState, TargetState};
 use crate::limits::{self, MAX_SCENARIO_FILE_BYTES};
 use crate::obstacles::{Motion, Obstacle, ObstacleSpec, RandomObstacles};
+use crate::sensing::SensingConfig;
 use crate::target_motion::TargetMotion;
 
 /// Largest magnitude of a coordinate or range [m]: squares of distances between such points
@@ -292,6 +300,19 @@ pub struct Scenario {
     pub obstacles: Option<ObstacleSpec>,
     /// Pursuers joining and leaving mid-episode in the RL environment (empty: none).
     pub schedule: Vec<crate::schedule::Event>,
+    /// What the pursuers sense (the `[sensing]` table); default exact.
+    pub sensing: SensingConfig,
+    /// Time constant of the pursuers' actuator lag [s] (the `[actuator]` table's `tau`);
+    /// default 0, the paper's instantaneous actuator.
+    pub actuator_tau: f64,
+}
+
+/// The `[actuator]` table of a scenario file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ActuatorEntry {
+    /// Time constant of the lag [s].
+    tau: f64,
 }
 
 #[derive(Deserialize)]
@@ -313,6 +334,9 @@ struct ScenarioFile {
     obstacles: Option<ObstacleSpec>,
     #[serde(default)]
     schedule: Vec<crate::schedule::Event>,
+    #[serde(default)]
+    sensing: SensingConfig,
+    actuator: Option<ActuatorEntry>,
 }
 
 /// What [`Scenario::to_toml`] writes: the same keys, every one given.
@@ -334,6 +358,10 @@ struct ScenarioOut<'a> {
     obstacles: Option<&'a ObstacleSpec>,
     #[serde(skip_serializing_if = "<[_]>::is_empty")]
     schedule: &'a [crate::schedule::Event],
+    #[serde(skip_serializing_if = "SensingConfig::is_exact")]
+    sensing: SensingConfig,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    actuator: Option<ActuatorEntry>,
 }
 
 /// Names of the built-in scenarios.
@@ -365,6 +393,8 @@ impl Scenario {
             layout,
             obstacles: None,
             schedule: Vec::new(),
+            sensing: SensingConfig::default(),
+            actuator_tau: 0.0,
         }
     }
 
@@ -523,6 +553,8 @@ impl Scenario {
             layout,
             obstacles: raw.obstacles,
             schedule: raw.schedule,
+            sensing: raw.sensing,
+            actuator_tau: raw.actuator.map_or(0.0, |a| a.tau),
         };
         scenario.validate()?;
         Ok(scenario)
@@ -546,6 +578,10 @@ impl Scenario {
             random_annulus,
             obstacles: self.obstacles.as_ref(),
             schedule: &self.schedule,
+            sensing: self.sensing,
+            actuator: (self.actuator_tau != 0.0).then_some(ActuatorEntry {
+                tau: self.actuator_tau,
+            }),
         };
         // Serialising plain numbers and strings cannot fail.
         toml::to_string(&file).unwrap_or_default()
@@ -563,6 +599,8 @@ impl Scenario {
         if let Some(motion) = &self.target_motion {
             check_target_motion("target_motion", motion, t)?;
         }
+        self.sensing.validate()?;
+        crate::actuator::validate_tau(self.actuator_tau)?;
         match &self.layout {
             Layout::Pursuers(list) => {
                 if list.is_empty() {
@@ -625,6 +663,38 @@ impl Scenario {
         check_target_motion(name, &motion, &self.target)?;
         self.target_motion = Some(motion);
         Ok(self)
+    }
+
+    /// The sensing perturbations and the actuator's time constant [s] of a run of this
+    /// scenario given the `EnvConfig` keywords `sensing` and `actuator_tau`: the scenario's
+    /// `[sensing]` and `[actuator]` tables, or the keywords, which must not both be set.
+    pub fn perturbations(
+        &self,
+        sensing: SensingConfig,
+        actuator_tau: f64,
+    ) -> Result<(SensingConfig, f64)> {
+        let both = |keyword: &str, value: String, table: &str| {
+            EncircleError::invalid(
+                keyword,
+                value,
+                &format!(
+                    "cannot be given with the scenario's `[{table}]` table: scenario `{}` sets \
+                     it already; give one of the two",
+                    self.name
+                ),
+            )
+        };
+        let sensing = match (sensing.first_set(), self.sensing.is_exact()) {
+            (None, _) => self.sensing,
+            (Some(_), true) => sensing,
+            (Some((keyword, value)), false) => return Err(both(keyword, value, "sensing")),
+        };
+        let actuator_tau = match (actuator_tau, self.actuator_tau) {
+            (tau, 0.0) => tau,
+            (0.0, tau) => tau,
+            (tau, _) => return Err(both("actuator_tau", number(tau), "actuator")),
+        };
+        Ok((sensing, actuator_tau))
     }
 
     /// Number of pursuers.

@@ -44,13 +44,16 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{EncircleError, Result};
+use crate::error::{number, EncircleError, Result};
 use crate::geometry::{distance_squared, Relative};
 use crate::kinematics::TargetState;
 use crate::neighbours::{colliding, precedes};
 
-/// The sensing perturbations of an environment; all 0 (the default) is exact sensing.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// The sensing perturbations of an environment; all 0 (the default) is exact sensing. As the
+/// `[sensing]` table of a scenario file its keys are `range_std`, `bearing_std`, `dropout` and
+/// `delay`, each optional.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SensingConfig {
     /// Standard deviation of the noise on every sensed range [m] (>= 0).
     pub range_std: f64,
@@ -70,6 +73,20 @@ impl SensingConfig {
     /// Whether sensing is exact (every setting 0), so that no [`Perception`] is needed.
     pub fn is_exact(&self) -> bool {
         self.range_std == 0.0 && self.bearing_std == 0.0 && self.dropout == 0.0 && self.delay == 0
+    }
+
+    /// The `EnvConfig` keyword and value of the first setting that is not 0 (`None` when
+    /// sensing is exact), to name in errors.
+    pub fn first_set(&self) -> Option<(&'static str, String)> {
+        [
+            ("sensing_range_std", self.range_std),
+            ("sensing_bearing_std", self.bearing_std),
+            ("sensing_dropout", self.dropout),
+            ("sensing_delay", self.delay as f64),
+        ]
+        .into_iter()
+        .find(|&(_, value)| value != 0.0)
+        .map(|(keyword, value)| (keyword, number(value)))
     }
 
     /// Checks every setting; errors name the `EnvConfig` keyword.

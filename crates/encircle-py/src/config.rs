@@ -320,6 +320,12 @@ impl PyEnvConfig {
     fn resolved_scenario(&self) -> Result<PyScenario, PyEncircleError> {
         Ok(PyScenario(self.0.resolve()?.scenario))
     }
+    /// Number of pursuers an episode can have: the resolved scenario's plus every joiner of
+    /// the schedule (PettingZoo's `max_num_agents`).
+    #[getter]
+    fn max_num_agents(&self) -> Result<usize, PyEncircleError> {
+        Ok(self.0.resolve()?.num_pursuers())
+    }
     #[getter]
     fn n_pursuers(&self) -> Option<usize> {
         self.0.n_pursuers

@@ -2,6 +2,7 @@
 
 use encircle_core::obstacles::ObstacleSpec;
 use encircle_core::scenario::{Scenario, BUILTIN};
+use encircle_core::target_motion::TargetMotion;
 use encircle_core::EncircleError;
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
@@ -90,6 +91,32 @@ impl PyScenario {
         Ok(pythonize::pythonize(py, &self.0.target_motion)?)
     }
 
+    /// The same scenario with the target moving by `motion`: None (at the target's own
+    /// velocity), or a dict as the `[target_motion]` table of a scenario file, e.g.
+    /// `{"kind": "constant-velocity", "speed": 0.2, "heading": 0.0}` (speeds in units of the
+    /// pursuers' v, angles in radians).
+    fn with_target_motion(&self, motion: &Bound<'_, PyAny>) -> PyResult<Self> {
+        guarded(|| {
+            let motion: Option<TargetMotion> = depythonize(motion).map_err(|e| {
+                PyEncircleError(EncircleError::invalid(
+                    "target_motion",
+                    motion.repr().map_or("?".into(), |r| r.to_string()),
+                    &e.to_string(),
+                ))
+            })?;
+            let scenario = Scenario {
+                target_motion: None,
+                ..self.0.clone()
+            };
+            Ok(Self(match motion {
+                Some(motion) => scenario
+                    .with_target_motion("target_motion", motion)
+                    .map_err(PyEncircleError)?,
+                None => scenario,
+            }))
+        })
+    }
+
     /// The same scenario with other guidance parameters.
     fn with_params(&self, params: &PyGuidanceParams) -> Self {
         Self(Scenario {
@@ -130,6 +157,19 @@ impl PyScenario {
                 ..self.0.clone()
             }))
         })
+    }
+
+    /// The scenario's `[sensing]` table as a dict: `range_std` [m], `bearing_std` [rad],
+    /// `dropout` (a probability) and `delay` [physics steps], all 0 for exact sensing.
+    #[getter]
+    fn sensing(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        Ok(pythonize(py, &self.0.sensing)?.unbind())
+    }
+
+    /// Time constant of the scenario's actuator lag [s] (its `[actuator]` table; 0: none).
+    #[getter]
+    fn actuator_tau(&self) -> f64 {
+        self.0.actuator_tau
     }
 
     /// The scenario's obstacles as a dict (None without).
@@ -179,6 +219,9 @@ impl PyScenario {
         let perturbed = crate::config::perturbations(py, "Scenario.run", perturbations)?;
         guarded(|| {
             let s = self.0.clone();
+            let (sensing, actuator_tau) = s
+                .perturbations(perturbed.sensing(), perturbed.actuator_tau)
+                .map_err(PyEncircleError)?;
             let dt = dt.unwrap_or(s.dt);
             let steps = steps_for(duration.unwrap_or(s.duration), dt).map_err(PyEncircleError)?;
             let defaults = SimOptions::steps(steps);
@@ -188,8 +231,8 @@ impl PyScenario {
                 enclose_tolerance: enclose_tolerance.unwrap_or(defaults.enclose_tolerance),
                 target_motion: s.target_motion.clone(),
                 target_feedforward: target_feedforward.unwrap_or(defaults.target_feedforward),
-                sensing: perturbed.sensing(),
-                actuator_tau: perturbed.actuator_tau,
+                sensing,
+                actuator_tau,
                 seed,
                 ..defaults
             };
