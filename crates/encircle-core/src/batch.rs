@@ -715,8 +715,8 @@ impl World {
             }
             let (xs, ys, xe, ye) = (&self.prev_x, &self.prev_y, &self.x, &self.y);
             let (metrics, step_min) = (&mut self.metrics, &mut self.step_min_distance);
-            self.search.for_each_candidate(pos, i, |j| {
-                if j > i && distance_squared(xs[i], ys[i], xs[j], ys[j]) <= reach_sq {
+            self.search.for_each_later_candidate(pos, i, |j| {
+                if distance_squared(xs[i], ys[i], xs[j], ys[j]) <= reach_sq {
                     let d = closest_approach(
                         (xs[i], ys[i]),
                         (xe[i], ye[i]),
@@ -786,12 +786,10 @@ impl World {
         let pos = self.positions();
         let mut best = f64::INFINITY;
         for i in (0..self.x.len()).filter(|&i| self.active[i]) {
-            self.search.for_each_candidate(pos, i, |j| {
-                if j > i {
-                    best = best.min(crate::geometry::distance_squared(
-                        pos.x[i], pos.y[i], pos.x[j], pos.y[j],
-                    ));
-                }
+            self.search.for_each_later_candidate(pos, i, |j| {
+                best = best.min(crate::geometry::distance_squared(
+                    pos.x[i], pos.y[i], pos.x[j], pos.y[j],
+                ));
             });
         }
         best.sqrt()

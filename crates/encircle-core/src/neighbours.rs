@@ -34,19 +34,18 @@ pub enum SearchMethod {
 pub const GRID_THRESHOLD: usize = 16;
 
 /// The colliding-neighbour test of Algorithm 1, line 5. Returns `(d_ij, psi_ij)` when P_j
-/// belongs to N_i.
+/// belongs to N_i. `dist_sq` gives r_ij^2 [m^2]; it is called only for a pursuer that is
+/// nearer the target than P_i (the three conditions are independent, so testing the cheapest
+/// first changes no result, and it rejects about half the candidates).
 #[inline]
 pub fn colliding(
     rel_i: &Relative,
     rel_j: &Relative,
-    dist_sq: f64,
+    dist_sq: impl FnOnce() -> f64,
     sensing_range_sq: f64,
 ) -> Option<(f64, f64)> {
-    if dist_sq > sensing_range_sq {
-        return None;
-    }
     let d = radial_separation(rel_i, rel_j);
-    if d <= 0.0 {
+    if d <= 0.0 || dist_sq() > sensing_range_sq {
         return None;
     }
     let psi = angular_spacing(rel_i, rel_j);
@@ -119,6 +118,27 @@ impl NeighbourSearch {
         }
     }
 
+    /// As [`NeighbourSearch::for_each_candidate`], only the candidates `j > i`, in the same
+    /// order: every pair once, and the brute-force scan starts past `i` instead of testing
+    /// the indices below it.
+    #[inline]
+    pub fn for_each_later_candidate(&self, pos: Positions<'_>, i: usize, mut f: impl FnMut(usize)) {
+        match &self.grid {
+            Some(grid) => grid.for_each_near(pos, i, |j| {
+                if j > i {
+                    f(j);
+                }
+            }),
+            None => {
+                for (j, &alive) in pos.active.iter().enumerate().skip(i + 1) {
+                    if alive {
+                        f(j);
+                    }
+                }
+            }
+        }
+    }
+
     /// The nearest colliding pursuer of every pursuer, written into `out` (`None` where N_i is
     /// empty or P_i is inactive). Call [`NeighbourSearch::rebuild`] with a cell of at least
     /// `sensing_range` first.
@@ -137,7 +157,7 @@ impl NeighbourSearch {
             }
             let mut best: Option<(f64, f64, usize)> = None;
             self.for_each_candidate(pos, i, |j| {
-                let dist_sq = distance_squared(pos.x[i], pos.y[i], pos.x[j], pos.y[j]);
+                let dist_sq = || distance_squared(pos.x[i], pos.y[i], pos.x[j], pos.y[j]);
                 if let Some((d, psi)) = colliding(&rel[i], &rel[j], dist_sq, range_sq) {
                     let cand = (d, psi, j);
                     if best.is_none_or(|b| precedes(cand, b)) {

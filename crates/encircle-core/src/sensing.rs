@@ -334,7 +334,7 @@ impl Perception {
                 let ij = i * n + j;
                 (self.seen_x[ij], self.seen_y[ij], self.seen[ij]) = (px, py, true);
                 self.view[ij] = rel;
-                let dist_sq = distance_squared(x[i], y[i], px, py);
+                let dist_sq = || distance_squared(x[i], y[i], px, py);
                 if let Some((d, psi)) = colliding(&own, &rel, dist_sq, range_sq) {
                     let cand = (d, psi, j);
                     if best.is_none_or(|b| precedes(cand, b)) {
