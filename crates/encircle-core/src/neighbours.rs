@@ -155,17 +155,45 @@ impl NeighbourSearch {
             if !pos.active[i] {
                 continue;
             }
-            let mut best: Option<(f64, f64, usize)> = None;
-            self.for_each_candidate(pos, i, |j| {
-                let dist_sq = || distance_squared(pos.x[i], pos.y[i], pos.x[j], pos.y[j]);
-                if let Some((d, psi)) = colliding(&rel[i], &rel[j], dist_sq, range_sq) {
-                    let cand = (d, psi, j);
-                    if best.is_none_or(|b| precedes(cand, b)) {
-                        best = Some(cand);
+            let mut best = None;
+            // The scan of `for_each_candidate` written out, each search with its own inlined
+            // copy of the test: one closure called from both arms was kept out of line, a
+            // call per candidate (-10% instructions per agent-step at n = 6).
+            match &self.grid {
+                Some(grid) => grid.for_each_near(pos, i, |j| {
+                    if j != i {
+                        consider(&mut best, pos, rel, range_sq, i, j);
+                    }
+                }),
+                None => {
+                    for (j, &alive) in pos.active.iter().enumerate() {
+                        if alive && j != i {
+                            consider(&mut best, pos, rel, range_sq, i, j);
+                        }
                     }
                 }
-            });
+            }
             *slot = best.map(|(_, _, j)| j as u32);
+        }
+    }
+}
+
+/// Algorithm 1's test of candidate P_j for P_i: P_j becomes `best` = (d_ij, psi_ij, j) if it
+/// collides and precedes the best so far.
+#[inline(always)]
+fn consider(
+    best: &mut Option<(f64, f64, usize)>,
+    pos: Positions<'_>,
+    rel: &[Relative],
+    range_sq: f64,
+    i: usize,
+    j: usize,
+) {
+    let dist_sq = || distance_squared(pos.x[i], pos.y[i], pos.x[j], pos.y[j]);
+    if let Some((d, psi)) = colliding(&rel[i], &rel[j], dist_sq, range_sq) {
+        let cand = (d, psi, j);
+        if best.is_none_or(|b| precedes(cand, b)) {
+            *best = Some(cand);
         }
     }
 }
