@@ -69,12 +69,14 @@ fn batch_step(envs: usize, n: usize) -> u64 {
 }
 
 /// `EnvBatch::step` with residual control and zero actions (the training path: physics,
-/// rewards, observations, autoreset), one decision of 25 physics steps per call.
-fn env_step(envs: usize, n: usize, metrics: MetricsMode) -> u64 {
+/// rewards, observations, autoreset), one decision of `decision_dt` [s] per call: 0.25 s (the
+/// default, 25 physics steps) or 0.01 s (one physics step, where the per-call work weighs most).
+fn env_step(envs: usize, n: usize, metrics: MetricsMode, decision_dt: f64) -> u64 {
     let config = EnvConfig {
         n_pursuers: Some(n),
         control: ControlSpec::All(ControlMode::Residual),
         metrics,
+        decision_dt,
         ..EnvConfig::default()
     };
     let options = RunOptions {
@@ -85,7 +87,7 @@ fn env_step(envs: usize, n: usize, metrics: MetricsMode) -> u64 {
     let substeps = env.resolved().substeps as u64;
     let mut buffers = OutputBuffers::for_env(&env);
     env.reset(Some(0), &mut buffers.view()).expect("a reset");
-    for _ in 0..WARM_UP_STEPS / substeps {
+    for _ in 0..WARM_UP_STEPS.div_ceil(substeps) {
         env.step(None, &mut buffers.view()).expect("a step");
     }
     measured(COUNTED_STEPS, || {
@@ -123,14 +125,17 @@ fn nearest_colliding(method: SearchMethod, n: usize) -> u64 {
 /// Name, units and runner of every workload.
 type Workload = (&'static str, &'static str, fn() -> u64);
 
-const WORKLOADS: [Workload; 6] = [
+const WORKLOADS: [Workload; 7] = [
     ("batch_step/1024x6", "agent-step", || batch_step(1024, 6)),
     ("batch_step/16x100", "agent-step", || batch_step(16, 100)),
     ("env_step/64x6", "agent-step", || {
-        env_step(64, 6, MetricsMode::Full)
+        env_step(64, 6, MetricsMode::Full, 0.25)
     }),
     ("env_step/64x6/light", "agent-step", || {
-        env_step(64, 6, MetricsMode::Light)
+        env_step(64, 6, MetricsMode::Light, 0.25)
+    }),
+    ("env_step/256x6/one-step", "agent-step", || {
+        env_step(256, 6, MetricsMode::Full, 0.01)
     }),
     ("nearest_colliding/brute/n100", "pursuer", || {
         nearest_colliding(SearchMethod::BruteForce, 100)

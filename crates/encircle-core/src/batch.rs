@@ -204,6 +204,13 @@ pub struct World {
     /// Whether `rel`, `nearest` and `search` describe the current positions (set by
     /// `evaluate`, so that the next step does not sense the same state again).
     sensed: bool,
+    /// The law's command for each pursuer at the state `evaluate` sensed, which the next
+    /// physics step applies instead of computing it again; valid while `commanded` and
+    /// `sensed` both hold (a restored world has `commanded` false and computes them).
+    #[serde(skip)]
+    commands: Vec<Command>,
+    #[serde(skip)]
+    commanded: bool,
     #[serde(with = "crate::metrics::snapshot_serde")]
     metrics: Vec<AgentMetrics>,
     /// The episode's obstacles, positions functions of `time` ([`crate::obstacles`]).
@@ -244,6 +251,18 @@ pub(crate) struct StepSettings<'a> {
     target_feedforward: bool,
     schedule: Option<&'a Schedule>,
     actuator_tau: f64,
+}
+
+/// What P_i perceives of P_j under perturbed sensing (NaN positions when it does not see it).
+#[inline(never)]
+fn perceived(p: &Perception, i: usize, j: usize) -> Sensed {
+    let (x, y, heading) = p.perceived(i, j).unwrap_or((f64::NAN, f64::NAN, f64::NAN));
+    Sensed {
+        rel: p.view(i).0[j],
+        x,
+        y,
+        heading,
+    }
 }
 
 /// What pursuer i sensed of pursuer j at the last sensing.
@@ -290,6 +309,8 @@ impl World {
             sensed_states: Vec::with_capacity(n),
             search: NeighbourSearch::new(search, n),
             sensed: false,
+            commands: vec![Command::default(); n],
+            commanded: false,
             metrics: vec![AgentMetrics::default(); n],
             obstacles: Vec::new(),
             obstacle_now: Vec::new(),
@@ -384,6 +405,8 @@ impl World {
         self.prev_y = vec![0.0; n];
         self.prev_heading = vec![0.0; n];
         self.sensed_states = Vec::with_capacity(n);
+        self.commands = vec![Command::default(); n];
+        self.commanded = false;
         self.search = NeighbourSearch::new(search, n);
         let pos = Positions {
             x: &self.x,
@@ -563,16 +586,22 @@ impl World {
                 Default::default()
             };
             (self.law_accel[i], self.sliding[i]) = (cmd.accel, cmd.sliding);
+            self.commands[i] = cmd;
         }
+        self.commanded = true;
     }
 
     fn physics_step(&mut self, law: &dyn GuidanceLaw, set: StepSettings<'_>, actions: &[f64]) {
         let p = law.params();
         let n = self.x.len();
+        // The state has not moved since `evaluate` sensed it and ran the law, so its commands
+        // are this step's (the law is a function of the sensed state alone): bit-identical,
+        // and at one physics step per decision it saves running the law twice.
+        let reuse = self.sensed && self.commanded;
         if !self.sensed {
             self.sense(p, set.cell);
         }
-        self.sensed = false;
+        (self.sensed, self.commanded) = (false, false);
         let t_start = self.time;
         let orbit = p.orbit_accel();
         // The states at the start of the step: what the safety filter senses, and the start
@@ -592,7 +621,11 @@ impl World {
                 continue;
             }
             let own = self.rel[i];
-            let cmd = self.command(law, set.target_feedforward, i);
+            let cmd = if reuse {
+                self.commands[i]
+            } else {
+                self.command(law, set.target_feedforward, i)
+            };
             let applied = set.control[i].apply(&cmd, actions[i], &set.residual, p.accel_max);
             let (mut accel, saturated) = (applied.accel, applied.saturated);
             let mut filtered = None;
@@ -818,6 +851,9 @@ impl World {
     /// What pursuer i sensed of pursuer j at the last sensing (the truth when sensing is
     /// exact); meaningful for the j that [`World::for_each_sensed`] visits and for
     /// [`World::nearest`].
+    // Inlined: the observations call it per neighbour and decision, and LLVM kept it out of
+    // line; the perceived case stays a call.
+    #[inline(always)]
     pub fn sensed(&self, i: usize, j: usize) -> Sensed {
         match &self.perception {
             None => Sensed {
@@ -826,15 +862,7 @@ impl World {
                 y: self.y[j],
                 heading: self.heading[j],
             },
-            Some(p) => {
-                let (x, y, heading) = p.perceived(i, j).unwrap_or((f64::NAN, f64::NAN, f64::NAN));
-                Sensed {
-                    rel: p.view(i).0[j],
-                    x,
-                    y,
-                    heading,
-                }
-            }
+            Some(p) => perceived(p, i, j),
         }
     }
 

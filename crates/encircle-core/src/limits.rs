@@ -198,13 +198,14 @@ mod tests {
     fn batch_estimate_covers_the_buffers() {
         let f64s = size_of::<f64>();
         // The engine's World: nine f64 buffers, the active flags, the nearest colliding
-        // pursuer, the geometry, a scratch state, the metrics and the grid's six u32 indices
-        // (four cells per pursuer, its cell, itself).
+        // pursuer, the geometry, a scratch state, the law's command, the metrics and the
+        // grid's six u32 indices (four cells per pursuer, its cell, itself).
         let world = 9 * f64s
             + size_of::<bool>()
             + size_of::<Option<u32>>()
             + size_of::<Relative>()
             + size_of::<PursuerState>()
+            + size_of::<crate::guidance::Command>()
             + size_of::<AgentMetrics>()
             + 6 * size_of::<u32>();
         // The RL layer and the binding's copy: two observations, reward, four flags, three f64
