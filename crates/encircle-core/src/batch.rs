@@ -31,7 +31,7 @@ use crate::geometry::{closest_approach, distance_squared, Relative};
 use crate::guidance::{Command, GuidanceLaw, GuidanceParams, LawKind};
 use crate::kinematics::{advance, wrap_angle, PursuerState, TargetState};
 use crate::metrics::{summarize, AgentMetrics, AgentStep, EpisodeSummary, FilterStep};
-use crate::neighbours::{NeighbourSearch, Positions, SearchMethod};
+use crate::neighbours::{Candidates, NeighbourSearch, Positions, SearchMethod};
 use crate::obstacles::{DiscState, Obstacle, MAX_OBSTACLES};
 use crate::safety::{filter, SafetyFilter};
 use crate::scenario::{env_rng, Scenario};
@@ -828,12 +828,6 @@ impl World {
         best.sqrt()
     }
 
-    /// Calls `f(j)` for every active pursuer `j != i` that may lie within the search cell
-    /// (>= r_s) of P_i at the positions of the last [`BatchSim::evaluate`] or step start.
-    pub fn for_each_candidate(&self, i: usize, f: impl FnMut(usize)) {
-        self.search.for_each_candidate(self.positions(), i, f);
-    }
-
     /// Geometry relative to the target at the last [`BatchSim::evaluate`] or step start.
     pub fn relative(&self) -> &[Relative] {
         &self.rel
@@ -866,15 +860,19 @@ impl World {
         }
     }
 
-    /// Calls `f(j)` for every pursuer j that P_i may sense within the search cell (>= r_s):
-    /// [`World::for_each_candidate`] when sensing is exact, else every pursuer P_i saw at the
-    /// last sensing (perceived positions may lie outside the grid's cells).
-    pub fn for_each_sensed(&self, i: usize, f: impl FnMut(usize)) {
-        match &self.perception {
-            None => self.for_each_candidate(i, f),
-            Some(p) => (0..self.x.len())
-                .filter(|&j| p.perceived(i, j).is_some())
-                .for_each(f),
+    /// Calls `f(j)` for every pursuer j that P_i may sense within the search cell (>= r_s) at
+    /// the positions of the last [`BatchSim::evaluate`] or step start: the neighbour search's
+    /// candidates when sensing is exact, else every pursuer P_i saw at the last sensing
+    /// (perceived positions may lie outside the grid's cells).
+    pub fn for_each_sensed(&self, i: usize, mut f: impl FnMut(usize)) {
+        // One loop over either kind of candidate, so that `f` is inlined (the observations
+        // call it per neighbour).
+        let candidates = match &self.perception {
+            None => self.search.candidates(self.positions(), i),
+            Some(p) => Candidates::among(p.view(i).1, i),
+        };
+        for j in candidates {
+            f(j);
         }
     }
 

@@ -102,25 +102,28 @@ impl NeighbourSearch {
     /// of them for the brute-force search).
     #[inline]
     pub fn for_each_candidate(&self, pos: Positions<'_>, i: usize, mut f: impl FnMut(usize)) {
+        for j in self.candidates(pos, i) {
+            f(j);
+        }
+    }
+
+    /// The candidates of [`NeighbourSearch::for_each_candidate`] as an iterator, in the same
+    /// order. A loop over it runs its body from one place, which LLVM inlines (a closure called
+    /// from a brute-force arm and a grid arm was kept out of line: a call per candidate); the
+    /// price is a per-element state, so Algorithm 1's scan keeps explicit arms.
+    #[inline]
+    pub fn candidates<'a>(&'a self, pos: Positions<'a>, i: usize) -> Candidates<'a> {
         match &self.grid {
-            Some(grid) => grid.for_each_near(pos, i, |j| {
-                if j != i {
-                    f(j);
-                }
-            }),
-            None => {
-                for (j, &alive) in pos.active.iter().enumerate() {
-                    if alive && j != i {
-                        f(j);
-                    }
-                }
-            }
+            Some(grid) => Candidates {
+                rows: grid.rows_near(pos, i),
+                ..Candidates::among(&[], i)
+            },
+            None => Candidates::among(pos.active, i),
         }
     }
 
     /// As [`NeighbourSearch::for_each_candidate`], only the candidates `j > i`, in the same
-    /// order: every pair once, and the brute-force scan starts past `i` instead of testing
-    /// the indices below it.
+    /// order: every pair once (the brute-force scan starts past `i`).
     #[inline]
     pub fn for_each_later_candidate(&self, pos: Positions<'_>, i: usize, mut f: impl FnMut(usize)) {
         match &self.grid {
@@ -156,9 +159,10 @@ impl NeighbourSearch {
                 continue;
             }
             let mut best = None;
-            // The scan of `for_each_candidate` written out, each search with its own inlined
-            // copy of the test: one closure called from both arms was kept out of line, a
-            // call per candidate (-10% instructions per agent-step at n = 6).
+            // The scan written out, each search with its own inlined copy of the test: a
+            // closure called from both arms was kept out of line (a call per candidate), and
+            // the `candidates` iterator's per-element state costs more still in this loop
+            // (measured: +16% instructions at n = 100 brute force, +57% on the grid at 1000).
             match &self.grid {
                 Some(grid) => grid.for_each_near(pos, i, |j| {
                     if j != i {
@@ -195,6 +199,59 @@ fn consider(
         if best.is_none_or(|b| precedes(cand, b)) {
             *best = Some(cand);
         }
+    }
+}
+
+/// The candidates j != i of P_i, in increasing order ([`NeighbourSearch::candidates`]): the
+/// indices whose flag is set in a mask (brute force: the active pursuers), then those in up to
+/// three index slices (the grid's rows of cells around P_i, which hold active pursuers only).
+#[derive(Debug, Clone)]
+pub struct Candidates<'a> {
+    mask: &'a [bool],
+    next: usize,
+    rows: [&'a [u32]; 3],
+    row: usize,
+    i: usize,
+}
+
+impl<'a> Candidates<'a> {
+    /// Every j != i with `mask[j]` set.
+    #[inline]
+    pub fn among(mask: &'a [bool], i: usize) -> Self {
+        Self {
+            mask,
+            next: 0,
+            rows: [&[], &[], &[]],
+            row: 0,
+            i,
+        }
+    }
+}
+
+impl Iterator for Candidates<'_> {
+    type Item = usize;
+
+    #[inline]
+    fn next(&mut self) -> Option<usize> {
+        while let Some(&set) = self.mask.get(self.next) {
+            let j = self.next;
+            self.next += 1;
+            if set && j != self.i {
+                return Some(j);
+            }
+        }
+        while let Some(row) = self.rows.get_mut(self.row) {
+            match row.split_first() {
+                Some((&j, rest)) => {
+                    *row = rest;
+                    if j as usize != self.i {
+                        return Some(j as usize);
+                    }
+                }
+                None => self.row += 1,
+            }
+        }
+        None
     }
 }
 
@@ -304,6 +361,20 @@ impl Grid {
     fn cell_index(&self, x: f64, y: f64) -> u32 {
         let (cx, cy) = self.coords(x, y);
         (cy * self.cols + cx) as u32
+    }
+
+    /// The pursuers in the (up to) three rows of three cells around P_i, each row in
+    /// increasing index order (rows beyond the grid's edge are empty).
+    #[inline]
+    fn rows_near(&self, pos: Positions<'_>, i: usize) -> [&[u32]; 3] {
+        let (cx, cy) = self.coords(pos.x[i], pos.y[i]);
+        let mut rows: [&[u32]; 3] = [&[], &[], &[]];
+        for (k, row) in (cy.saturating_sub(1)..=(cy + 1).min(self.rows - 1)).enumerate() {
+            let first = row * self.cols + cx.saturating_sub(1);
+            let last = row * self.cols + (cx + 1).min(self.cols - 1);
+            rows[k] = &self.items[self.starts[first] as usize..self.starts[last + 1] as usize];
+        }
+        rows
     }
 
     #[inline]
@@ -441,5 +512,51 @@ mod tests {
         let grid = nearest(&polar, 50.0, SearchMethod::Grid);
         assert_eq!(brute, grid);
         assert!(brute.iter().filter(|c| c.is_some()).count() > 100);
+    }
+
+    /// Every scan gives the candidates in increasing index order within each grid row: brute
+    /// force every active j != i, the grid a superset of those within the cell, the later scan
+    /// those above i, and a mask only its set indices.
+    #[test]
+    fn candidate_scans_agree() {
+        let polar: Vec<(f64, f64)> = (0..40)
+            .map(|k| (100.0 + 7.0 * k as f64, 0.37 * k as f64))
+            .collect();
+        let (xs, ys, _) = setup(&polar);
+        let mut active = vec![true; xs.len()];
+        active[5] = false;
+        let pos = Positions {
+            x: &xs,
+            y: &ys,
+            active: &active,
+        };
+        let cell = 60.0;
+        let brute = NeighbourSearch::new(SearchMethod::BruteForce, xs.len());
+        let mut grid = NeighbourSearch::new(SearchMethod::Grid, xs.len());
+        grid.rebuild(pos, cell);
+        for i in 0..xs.len() {
+            let all: Vec<usize> = brute.candidates(pos, i).collect();
+            let expected: Vec<usize> = (0..xs.len()).filter(|&j| j != i && active[j]).collect();
+            assert_eq!(all, expected);
+            let mut visited = Vec::new();
+            brute.for_each_candidate(pos, i, |j| visited.push(j));
+            assert_eq!(visited, expected);
+            let near: Vec<usize> = grid.candidates(pos, i).collect();
+            assert!(!near.contains(&i) && !near.contains(&5));
+            for &j in &expected {
+                let d_sq = distance_squared(xs[i], ys[i], xs[j], ys[j]);
+                assert!(d_sq > cell * cell || near.contains(&j), "{i} misses {j}");
+            }
+            for search in [&brute, &grid] {
+                let mut later = Vec::new();
+                search.for_each_later_candidate(pos, i, |j| later.push(j));
+                let mut above: Vec<usize> = search.candidates(pos, i).filter(|&j| j > i).collect();
+                above.sort_unstable();
+                later.sort_unstable();
+                assert_eq!(later, above);
+            }
+        }
+        let mask = [true, false, true, true];
+        assert_eq!(Candidates::among(&mask, 2).collect::<Vec<_>>(), vec![0, 3]);
     }
 }
