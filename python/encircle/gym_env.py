@@ -60,15 +60,15 @@ class EncircleGymEnv(gymnasium.Env):
             )
         # The learner must be there from the reset: a pursuer that joins later has no first
         # observation to return. Joiners and the rest follow the law.
-        n = config.resolved_scenario.n_pursuers
+        n, total = config.resolved_scenario.n_pursuers, config.max_num_agents
         if isinstance(learner, bool) or not isinstance(learner, int) or not 0 <= learner < n:
-            joiners = config.max_num_agents - n
+            joiners = total - n
             also = f" (the other {joiners} join later)" if joiners else ""
             raise ConfigError(
                 f"`learner` = {learner!r} is not a pursuer present from the start; expected an "
                 f"integer in [0, {n}){also}"
             )
-        control = ["analytic"] * config.max_num_agents
+        control = ["analytic"] * total
         control[learner] = mode
         self._env = EncircleParallelEnv(
             render_mode=render_mode, config=config.replace(control=control)

@@ -687,7 +687,7 @@ impl Scenario {
         let sensing = match (sensing.first_set(), self.sensing.is_exact()) {
             (None, _) => self.sensing,
             (Some(_), true) => sensing,
-            (Some((keyword, value)), false) => return Err(both(keyword, value, "sensing")),
+            (Some((keyword, value)), false) => return Err(both(keyword, number(value), "sensing")),
         };
         let actuator_tau = match (actuator_tau, self.actuator_tau) {
             (tau, 0.0) => tau,

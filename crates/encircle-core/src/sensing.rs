@@ -44,7 +44,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{number, EncircleError, Result};
+use crate::error::{EncircleError, Result};
 use crate::geometry::{distance_squared, Relative};
 use crate::kinematics::TargetState;
 use crate::neighbours::{colliding, precedes};
@@ -72,12 +72,12 @@ pub const MAX_DELAY: usize = 60_000;
 impl SensingConfig {
     /// Whether sensing is exact (every setting 0), so that no [`Perception`] is needed.
     pub fn is_exact(&self) -> bool {
-        self.range_std == 0.0 && self.bearing_std == 0.0 && self.dropout == 0.0 && self.delay == 0
+        self.first_set().is_none()
     }
 
     /// The `EnvConfig` keyword and value of the first setting that is not 0 (`None` when
     /// sensing is exact), to name in errors.
-    pub fn first_set(&self) -> Option<(&'static str, String)> {
+    pub fn first_set(&self) -> Option<(&'static str, f64)> {
         [
             ("sensing_range_std", self.range_std),
             ("sensing_bearing_std", self.bearing_std),
@@ -86,7 +86,6 @@ impl SensingConfig {
         ]
         .into_iter()
         .find(|&(_, value)| value != 0.0)
-        .map(|(keyword, value)| (keyword, number(value)))
     }
 
     /// Checks every setting; errors name the `EnvConfig` keyword.

@@ -13,6 +13,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use pythonize::{depythonize, pythonize, Depythonizer};
 
+use crate::convert::repr_of;
 use crate::error::{PyEncircleError, PyEncircleResult};
 use crate::params::PyGuidanceParams;
 use crate::scenario::PyScenario;
@@ -27,10 +28,6 @@ type FieldDoc = (String, Py<PyAny>, String, String);
 #[pyclass(name = "EnvConfig", module = "encircle._native", frozen, eq)]
 #[derive(Clone, PartialEq)]
 pub struct PyEnvConfig(pub EnvConfig);
-
-fn repr_of(value: &Bound<'_, PyAny>) -> String {
-    value.repr().map_or("?".into(), |r| r.to_string())
-}
 
 fn parse_scenario(value: &Bound<'_, PyAny>) -> PyEncircleResult<Scenario> {
     if let Ok(s) = value.cast::<PyScenario>() {

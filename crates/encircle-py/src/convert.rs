@@ -5,8 +5,25 @@ use encircle_core::kinematics::{PursuerState, TargetState};
 use encircle_core::scenario::require_coordinates;
 use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
+use pythonize::depythonize;
+use serde::de::DeserializeOwned;
 
 use crate::error::PyEncircleResult;
+
+/// `repr(value)` for error messages ("?" when repr itself fails).
+pub fn repr_of(value: &Bound<'_, PyAny>) -> String {
+    value.repr().map_or("?".into(), |r| r.to_string())
+}
+
+/// The value of keyword `name` read into `T` through serde (a dict as the scenario-file table
+/// of the same name, None as an absent one); the error names the keyword and the value.
+pub fn from_python<T: DeserializeOwned>(
+    name: &str,
+    value: &Bound<'_, PyAny>,
+) -> PyEncircleResult<T> {
+    depythonize(value)
+        .map_err(|e| EncircleError::invalid(name, repr_of(value), &e.to_string()).into())
+}
 
 /// An (n, 3) array of [x, y, heading] rows as pursuer states; any array-like of numbers is
 /// accepted and converted to float64. Coordinates are finite and at most

@@ -3,12 +3,12 @@
 use encircle_core::obstacles::ObstacleSpec;
 use encircle_core::scenario::{Scenario, BUILTIN};
 use encircle_core::target_motion::TargetMotion;
-use encircle_core::EncircleError;
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use pythonize::{depythonize, pythonize};
+use pythonize::pythonize;
 
+use crate::convert::from_python;
 use crate::error::{detached_interruptible, guarded, PyEncircleError};
 use crate::params::PyGuidanceParams;
 use crate::trajectory::PyTrajectory;
@@ -97,13 +97,7 @@ impl PyScenario {
     /// pursuers' v, angles in radians).
     fn with_target_motion(&self, motion: &Bound<'_, PyAny>) -> PyResult<Self> {
         guarded(|| {
-            let motion: Option<TargetMotion> = depythonize(motion).map_err(|e| {
-                PyEncircleError(EncircleError::invalid(
-                    "target_motion",
-                    motion.repr().map_or("?".into(), |r| r.to_string()),
-                    &e.to_string(),
-                ))
-            })?;
+            let motion: Option<TargetMotion> = from_python("target_motion", motion)?;
             let scenario = Scenario {
                 target_motion: None,
                 ..self.0.clone()
@@ -142,13 +136,7 @@ impl PyScenario {
     /// scenario file.
     fn with_obstacles(&self, obstacles: &Bound<'_, PyAny>) -> PyResult<Self> {
         guarded(|| {
-            let spec: Option<ObstacleSpec> = depythonize(obstacles).map_err(|e| {
-                PyEncircleError(EncircleError::invalid(
-                    "obstacles",
-                    obstacles.repr().map_or("?".into(), |r| r.to_string()),
-                    &e.to_string(),
-                ))
-            })?;
+            let spec: Option<ObstacleSpec> = from_python("obstacles", obstacles)?;
             if let Some(spec) = &spec {
                 spec.validate().map_err(PyEncircleError)?;
             }
