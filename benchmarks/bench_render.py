@@ -1,4 +1,4 @@
-"""Frames per second of ``encircle.render.Renderer.draw`` against matplotlib's Agg backend.
+"""Frames per second of ``encircle.visual.render.Renderer.draw`` against matplotlib's Agg backend.
 
 Both draw the same 700x700 scene for each n: n pursuers in palette colours, the dashed desired
 circle r_d = 100 m and the target, in a view of half-width 300 m centred on the target. The
@@ -24,7 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from encircle.render import PALETTE_RGB, Renderer
+from encircle.visual.render import PALETTE_RGB, Renderer
 
 WIDTH = HEIGHT = 700
 RADIUS_M = 100.0

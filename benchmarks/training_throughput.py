@@ -8,18 +8,19 @@ would otherwise build, MPE2 ``simple_spread_v3`` -> SuperSuit -> stable-baseline
 
 In one process, alternating (so that a burst of load on this shared machine hits all alike):
 
-- ``encircle``: ``encircle train`` at the shipped defaults (``encircle.experiment.Experiment()``,
-  one seed, through :func:`encircle.training.run_experiment` as the CLI calls it, periodic
-  evaluation, checkpoints and TensorBoard included; no progress bar);
+- ``encircle``: ``encircle train`` at the shipped defaults
+  (``encircle.learning.experiment.Experiment()``, one seed, through
+  :func:`encircle.learning.training.run_experiment` as the CLI calls it, periodic evaluation,
+  checkpoints and TensorBoard included; no progress bar);
 - each ``--variant NAME:KEY=VALUE[,KEY=VALUE...]``: the same with experiment keys changed;
 - ``mpe2``: ``mpe2.simple_spread_v3.parallel_env(N=n, continuous_actions=True)`` with n the
   pursuers of the default scenario (6), ``supersuit.pettingzoo_env_to_vec_env_v1``,
   ``supersuit.concat_vec_envs_v1(num_vec_envs = the experiment's num_envs, num_cpus=0,
   base_class="stable_baselines3")`` (``--mpe-cpus`` changes num_cpus), SB3's ``VecMonitor`` (as
   encircle's pipeline has) and SB3 PPO with the arguments of
-  :func:`encircle.training.ppo_arguments` (same net_arch, n_steps, batch, epochs, learning
+  :func:`encircle.learning.training.ppo_arguments` (same net_arch, n_steps, batch, epochs, learning
   settings) and the same torch threads (``torch_threads``, and ``update_threads`` in the
-  update, through :class:`encircle.training.ThreadedPPO`); no evaluation.
+  update, through :class:`encircle.learning.training.ThreadedPPO`); no evaluation.
 
 The wall clock of each run is split by wrapping SB3's methods for the duration of the run:
 ``env`` is the time inside ``env.step`` as ``collect_rollouts`` calls it (the engine or MPE2,
@@ -134,7 +135,7 @@ def run_encircle(exp: Any) -> dict[str, Any]:
     """One ``encircle train`` run of `exp` (its first seed) into a temporary folder."""
     import dataclasses
 
-    from encircle import training
+    from encircle.learning import training
 
     exp = dataclasses.replace(exp, seeds=exp.seeds[:1])
     split = Split()
@@ -151,8 +152,8 @@ def run_mpe(exp: Any, rollouts: int, cpus: int) -> dict[str, Any]:
     import torch
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from encircle import training
     from encircle.extras import needed
+    from encircle.learning import training
 
     with needed("the MPE2 pipeline of benchmarks/training_throughput.py (or --no-mpe)"):
         import supersuit
@@ -258,7 +259,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path, help="write the figures here")
     args = parser.parse_args()
 
-    from encircle.experiment import Experiment
+    from encircle.learning.experiment import Experiment
 
     repeat = args.repeat or (1 if args.quick else 2)
     shipped = Experiment()
@@ -359,7 +360,7 @@ def report_run(name: str, i: int, res: dict[str, Any]) -> None:
 def warm_up() -> None:
     """A tiny training run, so that no measured run pays the (seconds of) first imports of
     torch, SB3, TensorBoard and the evaluation."""
-    from encircle.experiment import Experiment
+    from encircle.learning.experiment import Experiment
 
     run_encircle(Experiment().with_changes({**QUICK, "timesteps": 1}))
 

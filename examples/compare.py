@@ -10,7 +10,7 @@ empirical CDF of the time to enclose over all episodes (so episodes that never e
 below 1). The files go into a fresh folder (default ``out/compare``) that appears only once all
 of them are written (:func:`encircle.atomic.output_folder`); an existing folder is refused
 unless ``--overwrite``, which replaces it whole. Policies are loaded in the safe format of
-:mod:`encircle.policy`, without executing anything from the files.
+:mod:`encircle.learning.policy`, without executing anything from the files.
 """
 
 from __future__ import annotations
@@ -26,9 +26,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
-from encircle import atomic, evaluation
+from encircle import atomic
 from encircle.config import env_config
 from encircle.exceptions import OutputError
+from encircle.learning import evaluation
 
 
 def _axes() -> tuple[Figure, Axes]:
@@ -102,7 +103,8 @@ def main() -> None:
         "--policy",
         action="append",
         default=[],
-        help="a policy saved by encircle.training, NAME.safetensors with NAME.json (repeat)",
+        help="a policy saved by encircle.learning.training, NAME.safetensors with NAME.json "
+        "(repeat)",
     )
     parser.add_argument(
         "--trust-policy-file",

@@ -25,8 +25,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from encircle import atomic, evaluation, experiment, training
-from encircle.experiment import tomllib
+from encircle import atomic
+from encircle.learning import evaluation, experiment, training
+from encircle.learning.experiment import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 TEST_SEED = 10000

@@ -1,6 +1,6 @@
 """Reproduction study: the paper's simulations and the choices it leaves open.
 
-Runs :func:`encircle.study.run_study`: the four paper scenarios with the paper's parameters,
+Runs :func:`encircle.paper.study.run_study`: the four paper scenarios with the paper's parameters,
 one-factor-at-a-time sweeps away from them (K, boundary layer phi, dt, a_max, no avoidance) and
 a collision rate with a Wilson 95 % interval over seeds of ``random-annulus``. Prints every
 table as markdown, writes it to ``OUT/study_tables.md`` and the figures of
@@ -20,7 +20,7 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from encircle.study import Config, run_study
+from encircle.paper.study import Config, run_study
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -3,7 +3,8 @@ perturbation beyond the paper, at three strengths.
 
 Every controller runs the same held-out ``random-annulus`` episodes (n = 6, 120 s, seeds 40000,
 40001, ...; training used seeds from 0, the other studies 10000-10499 and 20000-20999) through
-:func:`encircle.evaluation.run_episodes`, once unperturbed and once per perturbation strength:
+:func:`encircle.learning.evaluation.run_episodes`, once unperturbed and once per perturbation
+strength:
 
 ========================  ==============================================================
 perturbation              the keyword and its three strengths
@@ -22,7 +23,7 @@ actuator lag              ``actuator_tau`` 0.1, 0.3, 1 s
 Per cell it reports the collision rate (pursuer-pursuer, or with an obstacle) with its Wilson
 95 % interval over episodes; for the learned controllers, which have several training seeds,
 the episodes of all seeds are pooled for that interval and the mean of the per-seed rates gets
-a bootstrap 95 % interval over seeds (:func:`encircle.aggregate.seed_statistics`). It also
+a bootstrap 95 % interval over seeds (:func:`encircle.learning.aggregate.seed_statistics`). It also
 reports the fraction of episodes that enclose, the median time to enclose, the median tracking
 error on a moving target and the median time to re-enclose after a join or leave event.
 
@@ -56,9 +57,14 @@ from typing import Any
 from tqdm import tqdm
 
 import encircle
-from encircle.aggregate import seed_statistics
 from encircle.atomic import write_text
-from encircle.evaluation import EpisodeRecord, load_controller, run_episodes, wilson_interval
+from encircle.learning.aggregate import seed_statistics
+from encircle.learning.evaluation import (
+    EpisodeRecord,
+    load_controller,
+    run_episodes,
+    wilson_interval,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRST_SEED = 40000

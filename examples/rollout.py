@@ -46,7 +46,7 @@ def main() -> None:
         label = "random" if control == "direct" else "analytic"
         print(f"{label:>8}: {rollout(control, args.seed)}")
     if args.gif:
-        from encircle.recording import record_episode
+        from encircle.visual.recording import record_episode
 
         env = encircle_v1.parallel_env(control="analytic", render_mode="rgb_array")
         print(f"wrote {record_episode(env, args.gif, seed=args.seed)}")

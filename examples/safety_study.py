@@ -1,9 +1,10 @@
 """Safety study: the remedies of the paper's law, alone and combined, on held-out random starts.
 
-Runs the sliding-mode law through encircle's public API (``encircle.evaluation.run_episodes``,
-which steps :class:`encircle._native.EnvBatch` with ``on_collision="penalize"``) on
-``random-annulus`` episodes of 120 s (n = 6) with seeds 20000, 20001, ... (held out from every
-training seed), once per variant of :class:`encircle.GuidanceParams`:
+Runs the sliding-mode law through encircle's public API
+(``encircle.learning.evaluation.run_episodes``, which steps :class:`encircle._native.EnvBatch` with
+``on_collision="penalize"``) on ``random-annulus`` episodes of 120 s (n = 6) with seeds 20000,
+20001, ... (held out from every training seed), once per variant of
+:class:`encircle.GuidanceParams`:
 
 - ``rotation_guard`` g [rad]: keeps sigma in (0, pi), no reversals of the sense of rotation;
 - ``repulsion_ramp`` w_r [m]: delta_i rises smoothly over the last w_r of the sensing range;
@@ -36,7 +37,12 @@ from typing import Any
 from tqdm import tqdm
 
 import encircle
-from encircle.evaluation import EpisodeRecord, load_controller, run_episodes, wilson_interval
+from encircle.learning.evaluation import (
+    EpisodeRecord,
+    load_controller,
+    run_episodes,
+    wilson_interval,
+)
 
 FIRST_SEED = 20000  # held out: training seeds from 0, docs/results.md evaluates 10000-10499
 BATCH = 250  # episodes per EnvBatch

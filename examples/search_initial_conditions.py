@@ -1,7 +1,7 @@
 """Seeded search for the initial conditions of the built-in scenarios.
 
-Runs :func:`encircle.initial_search.search` (its docstring has the criteria) and prints the best
-candidates ready to paste into the Rust scenario table.
+Runs :func:`encircle.paper.initial_search.search` (its docstring has the criteria) and prints the
+best candidates ready to paste into the Rust scenario table.
 
 Usage: ``python examples/search_initial_conditions.py --scenario paper-six --trials 3000 --seed 1``
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from encircle.initial_search import SEARCHES, search
+from encircle.paper.initial_search import SEARCHES, search
 
 
 def main() -> None:

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import analysis, evaluation
+from encircle import analysis
 from encircle.exceptions import ConfigError
+from encircle.learning import evaluation
 
 
 def run_like(dt: float = 0.5, **arrays: Any) -> SimpleNamespace:

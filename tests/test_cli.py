@@ -18,7 +18,8 @@ import tomllib
 from PIL import Image
 
 import encircle
-from encircle import cli, study
+from encircle import cli
+from encircle.paper import study
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE_TOML = ROOT / "examples" / "scenario.toml"

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from encircle.evaluation import EpisodeRecord
+from encircle.learning.evaluation import EpisodeRecord
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "compare.py"
 

@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from encircle import cli, evaluation
+from encircle import cli
 from encircle.exceptions import UnknownOptionError
+from encircle.learning import evaluation
 
 
 def test_wilson_interval_against_hand_values():
@@ -65,7 +66,7 @@ def test_unknown_controller():
 
 def test_tiny_training_and_policy_evaluation(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
-    from encircle import training
+    from encircle.learning import training
 
     path = training.train(
         control="residual",

@@ -24,10 +24,10 @@ def _without(monkeypatch: pytest.MonkeyPatch, module: str, *reimported: str) -> 
     ("module", "path", "extra"),
     [
         ("pettingzoo", "encircle.encircle_v1", "env"),
-        ("gymnasium", "encircle.pettingzoo_env", "env"),
-        ("gymnasium", "encircle.gym_env", "env"),
+        ("gymnasium", "encircle.envs.pettingzoo_env", "env"),
+        ("gymnasium", "encircle.envs.gym_env", "env"),
         ("stable_baselines3", "encircle.sb3", "train"),
-        ("matplotlib", "encircle.plotting", "plot"),
+        ("matplotlib", "encircle.visual.plotting", "plot"),
     ],
 )
 def test_import_names_the_extra(monkeypatch, module, path, extra) -> None:
@@ -36,15 +36,15 @@ def test_import_names_the_extra(monkeypatch, module, path, extra) -> None:
         module,
         path,
         "encircle.encircle_v1",
-        "encircle.pettingzoo_env",
-        "encircle.gym_env",
+        "encircle.envs.pettingzoo_env",
+        "encircle.envs.gym_env",
     )
     with pytest.raises(MissingExtraError, match=rf"{path} needs {module}.*encircle\[{extra}\]"):
         importlib.import_module(path)
 
 
 def test_the_cli_fails_in_one_line_naming_the_extra(monkeypatch, tmp_path, capsys) -> None:
-    _without(monkeypatch, "matplotlib", "encircle.plotting")
+    _without(monkeypatch, "matplotlib", "encircle.visual.plotting")
     code = cli.main(["run", "paper-six", "--duration", "1", "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 1
@@ -55,7 +55,7 @@ def test_the_cli_fails_in_one_line_naming_the_extra(monkeypatch, tmp_path, capsy
 def test_every_extra_named_exists_in_pyproject() -> None:
     from pathlib import Path
 
-    from encircle.experiment import tomllib
+    from encircle.learning.experiment import tomllib
 
     pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
     extras = set(pyproject["project"]["optional-dependencies"])

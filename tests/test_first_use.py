@@ -12,7 +12,7 @@ import pytest
 
 import encircle
 from encircle import encircle_v1
-from encircle.env_page import page
+from encircle.envs.page import page
 from encircle.exceptions import ActionError, IgnoredActionWarning, RenderWarning
 from encircle.sb3 import EncircleVecEnv
 
@@ -92,7 +92,7 @@ def test_the_environment_page_is_help_and_the_committed_doc():
             assert f"`{default!r}`" in page()
     committed = (ROOT / "docs" / "environment.md").read_text(encoding="utf-8")
     assert committed == page(), (
-        "docs/environment.md is out of date: python -m encircle.env_page docs/environment.md"
+        "docs/environment.md is out of date: python -m encircle.envs.page docs/environment.md"
     )
 
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from encircle.envs.gym_env import EncircleGymEnv
 from encircle.exceptions import ConfigError, RenderWarning
-from encircle.gym_env import EncircleGymEnv
 
 ID = "encircle/Encircle-v0"
 
@@ -94,7 +94,7 @@ def _python(code: str) -> str:
 def test_registration_is_cheap_and_optional():
     # import encircle imports neither gymnasium nor the environment nor pettingzoo; the id is
     # registered once gymnasium is imported, after encircle or before it ...
-    heavy = "('gymnasium', 'pettingzoo', 'encircle.gym_env')"
+    heavy = "('gymnasium', 'pettingzoo', 'encircle.envs.gym_env')"
     loaded = _python(
         "import sys, encircle\n"
         f"print([m for m in {heavy} if m in sys.modules])\n"

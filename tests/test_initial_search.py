@@ -1,4 +1,4 @@
-"""Tests of the initial-condition search (encircle.initial_search) against the built-ins."""
+"""Tests of the initial-condition search (encircle.paper.initial_search) against the built-ins."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import pytest
 import tomllib
 
 import encircle
-from encircle import initial_search as search
 from encircle.analysis import clockwise_order, format_order, same_cycle
+from encircle.paper import initial_search as search
 
 
 def builtin_triples(name: str) -> list[tuple[float, float, float]]:

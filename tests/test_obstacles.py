@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import ConfigError, EnvConfig, _native, cli, evaluation
+from encircle import ConfigError, EnvConfig, _native, cli
+from encircle.learning import evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 RANDOM = {"count": 4, "radius": 10.0, "speed": 0.5, "motion": "line"}
@@ -130,7 +131,7 @@ def test_the_cli_passes_obstacles_to_eval(tmp_path, capsys):
 
 
 def test_the_renderer_and_the_animation_draw_obstacles(tmp_path):
-    from encircle.render import OBSTACLE_RGB, Renderer
+    from encircle.visual.render import OBSTACLE_RGB, Renderer
 
     r = Renderer(width=200, height=200, extent=100.0)
     frame = r.draw(np.zeros((0, 2)), np.zeros(0), np.zeros(2), obstacles=[[50.0, 0.0, 10.0]])
@@ -138,7 +139,7 @@ def test_the_renderer_and_the_animation_draw_obstacles(tmp_path):
     assert (frame[100, 150] == OBSTACLE_RGB).all() and (frame[100, 158] == OBSTACLE_RGB).all()
     assert not (frame[100, 163] == OBSTACLE_RGB).all()
 
-    from encircle import plotting
+    from encircle.visual import plotting
 
     traj = encircle.Scenario("obstacles").run(seed=1, duration=1.0)
     plotting.animate(traj, tmp_path / "a.gif", fps=5)

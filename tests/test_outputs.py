@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from encircle import atomic, cli, plotting
+from encircle import atomic, cli
 from encircle.exceptions import OutputError
+from encircle.visual import plotting
 
 SHORT = ["--duration", "1"]
 
@@ -100,7 +101,7 @@ def test_interrupted_run_keeps_the_previous_folder(
 def test_failed_write_leaves_no_partial_report(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from encircle import evaluation
+    from encircle.learning import evaluation
 
     def disk_full(records: object) -> object:
         raise OSError(28, "No space left on device")

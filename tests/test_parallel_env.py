@@ -189,7 +189,7 @@ def test_pickle_round_trip():
 
 
 def test_state_and_record(tmp_path):
-    from encircle.recording import record_episode
+    from encircle.visual.recording import record_episode
 
     env = encircle_v1.parallel_env(n_pursuers=2, render_mode="rgb_array", max_time=2.0)
     env.reset(seed=0)

@@ -1,4 +1,4 @@
-"""Tests for encircle.plotting on hand-built trajectories (no engine needed)."""
+"""Tests for encircle.visual.plotting on hand-built trajectories (no engine needed)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from matplotlib.image import imread
 from matplotlib.lines import Line2D
 from PIL import Image
 
-from encircle import plotting
+from encircle.visual import plotting
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 RADIUS = 100.0
@@ -282,7 +282,7 @@ def test_module_leaves_pyplot_alone(tmp_path):
     # In a fresh interpreter, since other tests may import pyplot themselves.
     code = (
         "import sys, types, numpy as np\n"
-        "from encircle import plotting\n"
+        "from encircle.visual import plotting\n"
         "t = types.SimpleNamespace(states=np.random.rand(3, 2, 3), times=np.arange(3.0),\n"
         "    accel=np.zeros((2, 2)), sliding=np.zeros((2, 2)), nearest=-np.ones((2, 2), int),\n"
         "    range_error=np.zeros((3, 2)), los_angle=np.zeros((3, 2)),\n"

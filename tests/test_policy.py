@@ -18,8 +18,9 @@ pytest.importorskip("safetensors")
 
 import torch
 
-from encircle import cli, evaluation, policy, training
+from encircle import cli
 from encircle.exceptions import PolicyError
+from encircle.learning import evaluation, policy, training
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {"max_time": 10.0, "n_pursuers": 6}

@@ -1,11 +1,11 @@
-"""Tests of the numpy frame renderer (encircle.render)."""
+"""Tests of the numpy frame renderer (encircle.visual.render)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from encircle.render import DEAD_RGB, HIGHLIGHT_RGB, PALETTE_RGB, Renderer
+from encircle.visual.render import DEAD_RGB, HIGHLIGHT_RGB, PALETTE_RGB, Renderer
 
 # extent 350 m on 700 px gives exactly 1 px per metre, so expected pixels can be worked by hand:
 # world (x, y) maps to row floor(350 - (y - ty)), column floor(350 + (x - tx)).
@@ -241,7 +241,7 @@ def test_bad_constructor_arguments_raise_value_error(name: str, value: object) -
 
 
 def test_scale_bar_is_a_round_length_in_metres(renderer: Renderer) -> None:
-    from encircle.render import TEXT_RGB, _scale_bar_length
+    from encircle.visual.render import TEXT_RGB, _scale_bar_length
 
     assert [_scale_bar_length(m) for m in (175.0, 1.2, 0.3, 4999.0, 5.0)] == [
         100.0,
@@ -265,7 +265,7 @@ def test_scale_bar_is_a_round_length_in_metres(renderer: Renderer) -> None:
 
 
 def test_stamp_time_writes_the_time_in_the_corner_with_two_colours() -> None:
-    from encircle.render import stamp_time
+    from encircle.visual.render import stamp_time
 
     r = Renderer(width=300, height=200, extent=100.0)
     a = stamp_time(r.background.copy(), 1.25)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from encircle.evaluation import load_controller, run_episodes
+from encircle.learning.evaluation import load_controller, run_episodes
 
 pytest.importorskip("matplotlib")
 pytest.importorskip("torch")

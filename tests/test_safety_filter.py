@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import EnvConfig, cli, evaluation
+from encircle import EnvConfig, cli
 from encircle.exceptions import ConfigError, UnknownOptionError
+from encircle.learning import evaluation
 
 # Two pursuers head-on 60 m apart, far from the target, and a third far from both.
 HEAD_ON = encircle.Scenario.from_toml(

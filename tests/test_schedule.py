@@ -13,8 +13,9 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import encircle
-from encircle import encircle_v1, evaluation
+from encircle import encircle_v1
 from encircle.exceptions import ConfigError
+from encircle.learning import evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -214,7 +215,7 @@ def test_scenario_run_and_the_renderer_show_joiners_and_leavers():
     env.step(None)
     k = round(40.0 / traj.dt)
     np.testing.assert_array_equal(env.core.states()[0, 4:], traj.states[k, 4:])
-    from encircle.render import Renderer
+    from encircle.visual.render import Renderer
 
     r = Renderer(extent=600.0, radius=100.0, trail=0)
     pos = np.array([[0.0, 100.0], [300.0, 0.0]])

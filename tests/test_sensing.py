@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import BatchEnv, cli, encircle_v1, evaluation
-from encircle.evaluation import PERTURBATION_FIELDS
+from encircle import BatchEnv, cli, encircle_v1
+from encircle.config import PERTURBATION_FIELDS
+from encircle.learning import evaluation
 
 # One value of each keyword that acts.
 ON = {

@@ -1,5 +1,6 @@
-"""Sweeps (encircle.sweep, encircle sweep): the file's schema, the statistics over seeds
-(encircle.aggregate, against hand-computed values) and a two-variant sweep on a local Ray."""
+"""Sweeps (encircle.learning.sweep, encircle sweep): the file's schema, the statistics over seeds
+(encircle.learning.aggregate, against hand-computed values) and a two-variant sweep on a local
+Ray."""
 
 from __future__ import annotations
 
@@ -10,9 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from encircle import aggregate, cli, evaluation
+from encircle import cli
 from encircle.exceptions import ConfigError, UnknownKeywordError, UnknownOptionError
-from encircle.sweep import HeldOut, Sweep, evaluate, heldout_config, load_sweep
+from encircle.learning import aggregate, evaluation
+from encircle.learning.sweep import HeldOut, Sweep, evaluate, heldout_config, load_sweep
 
 TINY = """
 timesteps = 300

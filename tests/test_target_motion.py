@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import cli, evaluation
+from encircle import cli
+from encircle.learning import evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 CV = {"kind": "constant-velocity", "speed": 0.2, "heading": 0.5}
@@ -146,7 +147,7 @@ def test_run_takes_a_target_motion(tmp_path, capsys):
 
 def test_plots_draw_the_target_path(tmp_path):
     pytest.importorskip("matplotlib")
-    from encircle import plotting
+    from encircle.visual import plotting
 
     traj = encircle.Scenario("moving-target").run(duration=4.0)
     fig = plotting.plot_overview(traj, collision_radius=5.0)

@@ -14,8 +14,9 @@ pytest.importorskip("safetensors")
 import torch
 
 import encircle
-from encircle import cli, evaluation, experiment, policy, training
+from encircle import cli
 from encircle.exceptions import ConfigError, UnknownKeywordError
+from encircle.learning import evaluation, experiment, policy, training
 
 ROOT = Path(__file__).resolve().parents[1]
 

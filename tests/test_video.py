@@ -1,4 +1,4 @@
-"""Tests of the video writer (encircle.video) on frames of the numpy renderer."""
+"""Tests of the video writer (encircle.visual.video) on frames of the numpy renderer."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from encircle.render import HIGHLIGHT_RGB, Renderer
-from encircle.video import save_video
+from encircle.visual.render import HIGHLIGHT_RGB, Renderer
+from encircle.visual.video import save_video
 
 
 def distinct_frames(count: int, width: int = 64, height: int = 48) -> list[np.ndarray]:

@@ -12,6 +12,12 @@ Rust; this package converts types and arranges calls. Units are SI, angles in ra
 The environments (``pip install "encircle[env]"``): ``encircle.parallel_env()`` (PettingZoo;
 ``help(encircle.parallel_env)`` is the environment page), ``gymnasium.make("encircle/Encircle-v0")``
 (one learning pursuer), ``encircle.BatchEnv`` and ``encircle.sb3.EncircleVecEnv``.
+
+The package in wings: ``encircle.envs`` (the environment fronts), ``encircle.learning``
+(experiments, training, policies, evaluation, sweeps; ``help(encircle.experiment)`` and
+``help(encircle.sweep)`` show their file schemas), ``encircle.paper`` (the paper study) and
+``encircle.visual`` (figures, frames, videos); ``encircle.config`` is the configuration's
+front and ``encircle.cli`` the command line.
 """
 
 from __future__ import annotations
@@ -88,16 +94,24 @@ __all__ = [
 ]
 
 
+# Attributes imported on first use: the environments need gymnasium and pettingzoo (the `env`
+# extra), learning needs the `train` extra, and the engine works without either. Each is the
+# module or object where the code lives: `help(encircle.experiment)` shows the experiment schema.
+_ON_FIRST_USE = {
+    "encircle_v1": ("encircle.encircle_v1", None),
+    "parallel_env": ("encircle.encircle_v1", "parallel_env"),
+    "BatchEnv": ("encircle.envs.batch_env", "BatchEnv"),
+    "experiment": ("encircle.learning.experiment", None),
+    "sweep": ("encircle.learning.sweep", None),
+}
+
+
 def __getattr__(name: str) -> object:
-    # The environments need gymnasium and pettingzoo (the `env` extra); import them on first use
-    # so that the engine works without them.
-    if name == "encircle_v1":
-        return importlib.import_module("encircle.encircle_v1")
-    if name == "parallel_env":
-        return importlib.import_module("encircle.encircle_v1").parallel_env
-    if name == "BatchEnv":
-        return importlib.import_module("encircle.batch_env").BatchEnv
-    raise AttributeError(f"module 'encircle' has no attribute {name!r}")
+    if name not in _ON_FIRST_USE:
+        raise AttributeError(f"module 'encircle' has no attribute {name!r}")
+    module, attribute = _ON_FIRST_USE[name]
+    found = importlib.import_module(module)
+    return found if attribute is None else getattr(found, attribute)
 
 
 _GYMNASIUM_ID = "encircle/Encircle-v0"
@@ -107,7 +121,7 @@ def _register(registration: Any) -> None:
     # By the entry-point string, so that gymnasium.make, not this import, loads the environment
     # and pettingzoo.
     if _GYMNASIUM_ID not in registration.registry:
-        registration.register(id=_GYMNASIUM_ID, entry_point="encircle.gym_env:EncircleGymEnv")
+        registration.register(id=_GYMNASIUM_ID, entry_point="encircle.envs.gym_env:EncircleGymEnv")
 
 
 class _RegisterOnImport(importlib.abc.MetaPathFinder):

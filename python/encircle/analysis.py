@@ -1,6 +1,6 @@
 """Statistics of recorded runs: the one home of the helpers that the reproduction study
-(:mod:`encircle.study`), the initial-condition search (:mod:`encircle.initial_search`), the
-command line and the evaluation share.
+(:mod:`encircle.paper.study`), the initial-condition search (:mod:`encircle.paper.initial_search`),
+the command line and the evaluation share.
 
 Everything here reads what the engine recorded, the arrays and metrics of an
 :class:`encircle.Trajectory` (``los_angle``, ``bearing``, ``range_error``, ``sliding``,

@@ -5,9 +5,9 @@ sliding-mode law, prints its metrics and writes ``metrics.json`` and a figure (a
 ``--gif``). ``encircle reproduce`` does that for the four paper scenarios, with a progress bar
 and GIFs (``--no-gif`` skips them).
 ``encircle eval --controller C --scenario S --episodes N --seed K`` runs a Monte Carlo
-collision-rate evaluation (see :mod:`encircle.evaluation`). ``encircle train EXPERIMENT.toml``
-trains PPO policies as an experiment file says (see :mod:`encircle.experiment` and
-:mod:`encircle.training`).
+collision-rate evaluation (see :mod:`encircle.learning.evaluation`). ``encircle train
+EXPERIMENT.toml`` trains PPO policies as an experiment file says (see
+:mod:`encircle.learning.experiment` and :mod:`encircle.learning.training`).
 
 Every file is written atomically into a staging folder that becomes the output folder only once
 the run is complete (:mod:`encircle.atomic`); an existing output folder is refused unless
@@ -29,14 +29,12 @@ from typing import Any
 
 import encircle
 from encircle import analysis, atomic, extras
-from encircle.config import env_config
-from encircle.evaluation import PERTURBATION_FIELDS
+from encircle import config as schema
+from encircle.config import PERTURBATION_FIELDS, env_config
+from encircle.paper.scenarios import JOIN_SNAPSHOT_TIMES, PAPER_SCENARIOS
 from encircle.tables import markdown_table
 
 DEFAULTS = encircle.EnvConfig()
-PAPER_SCENARIOS = ("paper-six", "paper-join", "swarm-10", "swarm-20")
-# The paper's Fig. 2 shows the joining scenario at these instants [s].
-JOIN_SNAPSHOT_TIMES = (0.0, 15.0, 35.0)
 # Units of the metrics that `run_scenario` adds to the engine's.
 RUN_METRIC_UNITS = {
     "scenario": "",
@@ -110,7 +108,7 @@ def run_scenario(
 
     Returns the metrics (with the initial and final clockwise orderings added) and the files.
     """
-    from encircle import plotting
+    from encircle.visual import plotting
 
     if collision_radius is None:
         collision_radius = DEFAULTS.collision_radius
@@ -195,14 +193,7 @@ def _add_run_options(parser: argparse.ArgumentParser, out: Path, *, gif: bool) -
     else:
         parser.add_argument("--gif", action="store_true", help="also write an animated GIF")
     parser.add_argument("--mp4", action="store_true", help="also write an MP4 (needs ffmpeg)")
-    parser.add_argument(
-        "--collision-radius", type=float, help=f"[m], default {DEFAULTS.collision_radius:g}"
-    )
-    parser.add_argument(
-        "--enclose-tolerance",
-        type=float,
-        help=f"|e_i| tolerance [m], default {DEFAULTS.enclose_tolerance:g}",
-    )
+    schema.add_arguments(parser, ("collision_radius", "enclose_tolerance"))
 
 
 def _add_target_motion(parser: argparse.ArgumentParser) -> None:
@@ -214,36 +205,20 @@ def _add_target_motion(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_target_feedforward(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--target-feedforward",
-        action="store_true",
-        help="give the law the target's velocity (a departure from the paper, "
-        "docs/moving-target.md)",
-    )
-
-
-def _add_perturbation_options(parser: argparse.ArgumentParser) -> None:
-    """`--sensing-range-std` ... for the sensing and actuator perturbations
-    (`evaluation.PERTURBATION_FIELDS`),
-    with the units, meanings and defaults of the schema."""
-    fields = {
-        name: (default, unit, doc) for name, default, unit, doc in encircle.EnvConfig.fields()
-    }
-    for name in PERTURBATION_FIELDS:
-        default, unit, doc = fields[name]
-        unit_text = f" [{unit}]" if unit else ""
-        parser.add_argument(
-            "--" + name.replace("_", "-"),
-            type=type(default),
-            help=f"{doc}{unit_text}, default {default}",
-        )
-
-
-def _perturbations(args: argparse.Namespace) -> dict[str, Any]:
-    """The perturbation keywords given on the command line."""
-    values = {name: getattr(args, name) for name in PERTURBATION_FIELDS}
-    return {name: value for name, value in values.items() if value is not None}
+# The schema's keywords that `encircle run` and `encircle eval` take as options (besides the
+# tables, target motion and obstacles); the command line counts pursuers before the engine.
+RUN_KEYWORDS = ("dt", "n_pursuers", "target_feedforward", *PERTURBATION_FIELDS)
+EVAL_KEYWORDS = (
+    "scenario",
+    "n_pursuers",
+    "max_time",
+    "collision_radius",
+    "enclose_tolerance",
+    "safety_filter",
+    "target_feedforward",
+    *PERTURBATION_FIELDS,
+)
+COUNTED = {"n_pursuers": _count(1)}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -259,16 +234,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_run_options(run, Path("out"), gif=False)
     run.add_argument("--duration", type=float, help="simulated time [s] (scenario's default)")
-    run.add_argument("--dt", type=float, help="physics step [s] (scenario's default)")
-    run.add_argument("--n-pursuers", type=_count(1), help="number of pursuers (random scenarios)")
+    schema.add_arguments(run, RUN_KEYWORDS, types=COUNTED)
     run.add_argument("--k", type=float, help="reaching gain K [m/s^2]")
     run.add_argument("--boundary-layer", type=float, help="boundary layer phi [m/s]; 0 = sign")
     run.add_argument("--accel-max", type=float, help="saturation a_max [m/s^2]")
     run.add_argument("--no-avoidance", action="store_true", help="switch the repulsion off")
     run.add_argument("--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}")
     _add_target_motion(run)
-    _add_target_feedforward(run)
-    _add_perturbation_options(run)
 
     evaluate = commands.add_parser(
         "eval", help="Monte Carlo collision-rate evaluation of a controller on seeded episodes"
@@ -277,7 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--controller",
         default="sliding-mode",
         help="sliding-mode, no-avoidance, circular-formation, or a policy saved by "
-        "encircle.training (NAME.safetensors with NAME.json beside it)",
+        "encircle.learning.training (NAME.safetensors with NAME.json beside it)",
     )
     evaluate.add_argument(
         "--trust-policy-file",
@@ -285,40 +257,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="load an SB3 .zip controller with stable-baselines3's PPO.load, which unpickles "
         "the file and so EXECUTES ANY CODE stored in it; only for files you made yourself",
     )
-    evaluate.add_argument(
-        "--scenario", help=f"built-in or TOML file, default {DEFAULTS.scenario.name}"
-    )
     evaluate.add_argument("--episodes", type=_count(1), default=100)
     evaluate.add_argument(
         "--seed", type=_count(0), default=0, help="first seed; episodes use seed.."
     )
-    evaluate.add_argument(
-        "--n-pursuers", type=_count(1), help="number of pursuers (random scenarios)"
-    )
-    evaluate.add_argument(
-        "--max-time", type=float, help=f"episode length [s], default {DEFAULTS.max_time:g}"
-    )
-    evaluate.add_argument(
-        "--collision-radius", type=float, help=f"[m], default {DEFAULTS.collision_radius:g}"
-    )
-    evaluate.add_argument(
-        "--enclose-tolerance",
-        type=float,
-        help=f"|e_i| tolerance [m], default {DEFAULTS.enclose_tolerance:g}",
-    )
-    evaluate.add_argument(
-        "--safety-filter",
-        choices=("none", "reciprocal", "worst-case"),
-        help="the decentralised safety filter applied to the controller's acceleration "
-        "(docs/safety.md), default none",
-    )
+    schema.add_arguments(evaluate, EVAL_KEYWORDS, types=COUNTED)
     evaluate.add_argument(
         "--obstacles", type=_toml_value, help=f"dynamic obstacles, {OBSTACLES_HELP}"
     )
     _add_target_motion(evaluate)
-    _add_target_feedforward(evaluate)
     evaluate.add_argument("--batch", type=_count(1), default=64, help="episodes simulated at once")
-    _add_perturbation_options(evaluate)
     _add_output_options(evaluate, None)
 
     _add_train_parser(commands)
@@ -399,8 +347,8 @@ def run_command(args: argparse.Namespace) -> list[Path]:
             enclose_tolerance=args.enclose_tolerance,
             gif=args.gif,
             mp4=args.mp4,
-            target_feedforward=args.target_feedforward or None,
-            perturbations=_perturbations(args),
+            target_feedforward=args.target_feedforward,
+            perturbations=schema.from_arguments(args, PERTURBATION_FIELDS),
         )
     print(format_metrics({k: v for k, v in metrics.items() if k != "params"}))
     return _final_paths(written, staging, final)
@@ -410,7 +358,7 @@ def evaluate_command(args: argparse.Namespace) -> list[Path]:
     """`encircle eval`: runs the episodes with a progress bar, prints and writes the report."""
     from tqdm import tqdm
 
-    from encircle import evaluation
+    from encircle.learning import evaluation
 
     if args.out is not None:
         atomic.check_output_folder(args.out, overwrite=args.overwrite)
@@ -420,16 +368,9 @@ def evaluate_command(args: argparse.Namespace) -> list[Path]:
         "encircle eval",
         None,
         {
-            "scenario": args.scenario,
-            "n_pursuers": args.n_pursuers,
-            "max_time": args.max_time,
-            "collision_radius": args.collision_radius,
-            "enclose_tolerance": args.enclose_tolerance,
-            "safety_filter": args.safety_filter,
+            **schema.from_arguments(args, EVAL_KEYWORDS),
             "obstacles": args.obstacles,
             "target_motion": args.target_motion,
-            "target_feedforward": args.target_feedforward or None,
-            **_perturbations(args),
         },
     )
     with tqdm(total=len(seeds), desc=controller.name, unit="episode") as bar:
@@ -467,8 +408,8 @@ def _add_train_parser(commands: Any) -> None:
     train = commands.add_parser(
         "train",
         help="train PPO policies as an experiment file says (needs the train extra)",
-        description="Train every seed of an experiment file (see encircle.experiment) into "
-        "OUT/s<seed>: the policy in the safe format, TensorBoard logs, checkpoints and "
+        description="Train every seed of an experiment file (see encircle.learning.experiment) "
+        "into OUT/s<seed>: the policy in the safe format, TensorBoard logs, checkpoints and "
         "periodic evaluations on held-out episodes.",
     )
     train.add_argument("experiment", type=Path, help="the experiment file (TOML)")
@@ -503,7 +444,7 @@ def _toml_value(text: str) -> Any:
 
 def train_command(args: argparse.Namespace) -> list[Path]:
     """`encircle train`: runs the experiment file's seeds, prints a summary per seed."""
-    from encircle import experiment, training
+    from encircle.learning import experiment, training
 
     exp = experiment.load_experiment(args.experiment)
     changes: dict[str, Any] = {}
@@ -542,9 +483,9 @@ def _add_sweep_parser(commands: Any) -> None:
         "sweep",
         help="train variants x seeds of an experiment on Ray Tune, evaluate them on held-out "
         "episodes and aggregate over seeds (needs the sweep extra)",
-        description="Run every (variant, seed) trial of a sweep file (see encircle.sweep) as a "
-        "Ray Tune trial into OUT/<variant>/s<seed>, evaluate the analytic baselines on the same "
-        "held-out episodes, and write OUT/results.md, OUT/results.json and OUT/profile.png.",
+        description="Run every (variant, seed) trial of a sweep file (see encircle.learning.sweep) "
+        "as a Ray Tune trial into OUT/<variant>/s<seed>, evaluate the analytic baselines on the "
+        "same held-out episodes, and write OUT/results.md, OUT/results.json and OUT/profile.png.",
     )
     sweep.add_argument("sweep", type=Path, help="the sweep file (TOML)")
     sweep.add_argument(
@@ -571,7 +512,7 @@ def _add_sweep_parser(commands: Any) -> None:
 def sweep_command(args: argparse.Namespace) -> list[Path]:
     """`encircle sweep`: runs the sweep file's trials on Ray Tune (or only rebuilds the report
     with --report-only) and prints the results page."""
-    from encircle import sweep
+    from encircle.learning import sweep
 
     out = args.out if args.out is not None else Path("runs") / args.sweep.stem
     if args.report_only:

@@ -9,11 +9,31 @@ its defaults, units and rules live once, in the engine; ``EnvConfig.fields()`` l
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from encircle._native import EnvConfig
 
-__all__ = ["EnvConfig", "add_arguments", "env_config", "fields_table", "from_arguments"]
+__all__ = [
+    "FILTER_FIELDS",
+    "PERTURBATION_FIELDS",
+    "EnvConfig",
+    "add_arguments",
+    "env_config",
+    "fields_table",
+    "from_arguments",
+]
+
+# The keywords of the safety filter, which an evaluation applies to any controller.
+FILTER_FIELDS = ("safety_filter", "filter_range", "filter_margin", "filter_gain")
+# The keywords of sensing and actuator perturbations (`Scenario.run` takes them too).
+PERTURBATION_FIELDS = (
+    "sensing_range_std",
+    "sensing_bearing_std",
+    "sensing_dropout",
+    "sensing_delay",
+    "actuator_tau",
+)
 
 # Keywords whose default is None ("the scenario's"), with the type of their values.
 _OPTIONAL_TYPES: dict[str, type] = {
@@ -50,33 +70,41 @@ def fields_table() -> str:
     return "\n".join(rows)
 
 
-def add_arguments(parser: argparse.ArgumentParser, *, exclude: tuple[str, ...] = ()) -> None:
-    """Adds one ``--keyword`` option per scalar :class:`EnvConfig` keyword (``--n-pursuers``,
-    ``--collision-penalty``, ...), each defaulting to None (the schema's default, shown in
-    its help)."""
-    for name, default, unit, doc in EnvConfig.fields():
-        if name in _OBJECTS or name in exclude:
+def add_arguments(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup,
+    names: Iterable[str] | None = None,
+    *,
+    exclude: tuple[str, ...] = (),
+    types: dict[str, Callable[[str], Any]] | None = None,
+) -> None:
+    """Adds one ``--keyword`` option per scalar :class:`EnvConfig` keyword in ``names``
+    (default: all of them but ``exclude``): ``--n-pursuers``, ``--collision-penalty``, ...,
+    each defaulting to None (the schema's default, shown in its help); a switch is
+    ``--keyword`` / ``--no-keyword``. ``types`` replaces the parsing of some keywords (such as
+    a whole number >= 1)."""
+    fields = {name: (default, unit, doc) for name, default, unit, doc in EnvConfig.fields()}
+    for name in fields if names is None else names:
+        if names is None and (name in _OBJECTS or name in exclude):
+            continue
+        default, unit, doc = fields[name]
+        shown = default.name if name == "scenario" else default
+        option = "--" + name.replace("_", "-")
+        help_text = f"{doc}{f' [{unit}]' if unit else ''}; default {shown}"
+        if isinstance(default, bool):
+            parser.add_argument(option, action=argparse.BooleanOptionalAction, help=help_text)
             continue
         kind = _OPTIONAL_TYPES.get(name) or (str if name == "scenario" else type(default))
-        if kind is bool:
-            kind = _boolean
-        shown = default.name if name == "scenario" else default
         parser.add_argument(
-            "--" + name.replace("_", "-"),
-            type=kind,
+            option,
+            type=(types or {}).get(name, kind),
             choices=_CHOICES.get(name),
-            help=f"{doc}{f' [{unit}]' if unit else ''}; default {shown}",
+            help=help_text,
         )
 
 
-def _boolean(text: str) -> bool:
-    """An argparse type: ``true`` or ``false`` (``bool("false")`` would be True)."""
-    if text.lower() not in ("true", "false"):
-        raise argparse.ArgumentTypeError(f"{text!r} is not true or false")
-    return text.lower() == "true"
-
-
-def from_arguments(args: argparse.Namespace) -> dict[str, Any]:
-    """The keywords that :func:`add_arguments` options set on the command line."""
-    names = (name for name, *_ in EnvConfig.fields() if name not in _OBJECTS)
+def from_arguments(args: argparse.Namespace, names: Iterable[str] | None = None) -> dict[str, Any]:
+    """The keywords that :func:`add_arguments` options (of ``names``, default all) set on the
+    command line."""
+    if names is None:
+        names = (name for name, *_ in EnvConfig.fields() if name not in _OBJECTS)
     return {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}

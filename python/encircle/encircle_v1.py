@@ -16,8 +16,8 @@ from encircle.extras import needed
 with needed("encircle.encircle_v1"):
     from pettingzoo.utils.conversions import parallel_to_aec
 
-from encircle.env_page import page
-from encircle.pettingzoo_env import EncircleParallelEnv
+from encircle.envs.page import page
+from encircle.envs.pettingzoo_env import EncircleParallelEnv
 
 __all__ = ["EncircleParallelEnv", "env", "parallel_env"]
 

@@ -71,7 +71,7 @@ class ResourceError(ConfigError):
 
 class PolicyError(ConfigError):
     """A policy file is missing, corrupt, not in the safe format, or does not fit the
-    environment (see :mod:`encircle.policy`)."""
+    environment (see :mod:`encircle.learning.policy`)."""
 
 
 class SnapshotError(ConfigError):

@@ -37,17 +37,14 @@ from encircle.extras import needed
 with needed("encircle.sb3"):
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from encircle import _native
-from encircle.actions import IgnoredActions
-from encircle.batch_env import engine_snapshot
-from encircle.config import EnvConfig, env_config
+from encircle.config import EnvConfig
+from encircle.envs.engine import EngineFront, engine_snapshot
 from encircle.exceptions import SnapshotError, UnknownOptionError
-from encircle.spaces import action_space, observation_space
 
 __all__ = ["EncircleVecEnv"]
 
 
-class EncircleVecEnv(VecEnv):
+class EncircleVecEnv(VecEnv, EngineFront):
     """``EncircleVecEnv(num_envs, config=None, *, render_mode=None, threads=None, **changes)``:
     an :class:`encircle.EnvConfig` and its keywords, as for ``encircle_v1.parallel_env``;
     ``threads`` as for :class:`encircle.BatchEnv`. Autoreset is always same-step (as SB3
@@ -70,29 +67,16 @@ class EncircleVecEnv(VecEnv):
                 f"unknown render_mode `{render_mode}`; expected one of: None, "
                 + ", ".join(self.metadata["render_modes"])
             )
-        config = env_config("EncircleVecEnv", config, changes)
-        self._core = _native.EnvBatch(num_envs, config, threads=threads, autoreset_mode="same-step")
-        self.n_pursuers = self._core.n_pursuers
-        self._ignored = IgnoredActions(self._core.control)
-        self.render_mode = render_mode  # read by VecEnv.__init__
-        super().__init__(
-            num_envs * self.n_pursuers,
-            observation_space(self._core.obs_dim, target_velocity=config.observe_target_velocity),
-            action_space(),
+        spaces = self._open(
+            "EncircleVecEnv", num_envs, config, changes, threads=threads, autoreset_mode="same-step"
         )
+        self.n_pursuers = self._core.n_pursuers
+        self.render_mode = render_mode  # read by VecEnv.__init__
+        super().__init__(num_envs * self.n_pursuers, *spaces)
         self._actions: np.ndarray | None = None
         self._returns = np.zeros(self.num_envs)
         self._lengths = np.zeros(self.num_envs, dtype=np.int64)
         self._renderers: dict[int, Any] = {}
-
-    @property
-    def core(self) -> _native.EnvBatch:
-        return self._core
-
-    @property
-    def config(self) -> EnvConfig:
-        """The configuration."""
-        return self._core.config
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
@@ -177,7 +161,7 @@ class EncircleVecEnv(VecEnv):
         return [frames[k // self.n_pursuers] for k in range(self.num_envs)]
 
     def _frame(self, env: int, states: np.ndarray) -> np.ndarray:
-        from encircle.render import Renderer
+        from encircle.visual.render import Renderer
 
         renderer = self._renderers.get(env)
         if renderer is None:

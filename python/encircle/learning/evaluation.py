@@ -5,8 +5,8 @@ per episode, so a seed range can be split across processes or machines and the r
 concatenated. Episode ``k`` of a run with seeds ``s_0, s_1, ...`` starts from the random stream
 ``(s_k, 0)``: every controller sees exactly the same initial conditions for the same seed.
 Episodes are simulated ``batch`` at a time in one :class:`encircle._native.EnvBatch` (all cores);
-learned policies act through :meth:`encircle.policy.Policy.act`, which evaluates observations in
-chunks of a fixed size, so an episode's record is the same whatever ``batch``.
+learned policies act through :meth:`encircle.learning.policy.Policy.act`, which evaluates
+observations in chunks of a fixed size, so an episode's record is the same whatever ``batch``.
 
 Conventions (those of the multi-agent encirclement literature, see ``docs/results.md``): an
 episode **collides** when any pair
@@ -36,7 +36,7 @@ import numpy as np
 
 from encircle import _native
 from encircle.analysis import wilson_interval  # re-exported: users import it from here
-from encircle.config import EnvConfig, env_config
+from encircle.config import FILTER_FIELDS, PERTURBATION_FIELDS, EnvConfig, env_config
 
 __all__ = [
     "Controller",
@@ -49,16 +49,6 @@ __all__ = [
 ]
 
 ANALYTIC = ("sliding-mode", "no-avoidance", "circular-formation")
-# The keywords of the safety filter, which an evaluation applies to any controller.
-FILTER_FIELDS = ("safety_filter", "filter_range", "filter_margin", "filter_gain")
-# The keywords of sensing and actuator perturbations (`Scenario.run` takes them too).
-PERTURBATION_FIELDS = (
-    "sensing_range_std",
-    "sensing_bearing_std",
-    "sensing_dropout",
-    "sensing_delay",
-    "actuator_tau",
-)
 # The keywords of the world an episode runs in, which an evaluation applies to any controller,
 # learned ones included: the episodes' values replace those it was trained with (a learned one
 # keeps its observation, so `observe_target_velocity` is not among them).
@@ -76,8 +66,8 @@ class Controller:
     """What drives the pursuers: a law (``sliding-mode``, ``no-avoidance`` or the second
     baseline ``circular-formation``, see ``docs/safety.md``) or a policy.
 
-    ``policy`` is an :class:`encircle.policy.Policy`; ``env_config`` holds the keywords it was
-    trained with (control mode, decision_dt, residual_scale, ...).
+    ``policy`` is an :class:`encircle.learning.policy.Policy`; ``env_config`` holds the keywords it
+    was trained with (control mode, decision_dt, residual_scale, ...).
     """
 
     name: str
@@ -87,9 +77,9 @@ class Controller:
 
 def load_controller(spec: str, *, trust: bool = False) -> Controller:
     """``"sliding-mode"``, ``"no-avoidance"``, ``"circular-formation"``, or the path of a policy
-    saved by :func:`encircle.training.train` (``NAME.safetensors`` with ``NAME.json`` beside
-    it), loaded by :func:`encircle.policy.load_policy` without executing anything from the
-    files. With
+    saved by :func:`encircle.learning.training.train` (``NAME.safetensors`` with ``NAME.json``
+    beside it), loaded by :func:`encircle.learning.policy.load_policy` without executing anything
+    from the files. With
     ``trust=True`` an SB3 ``.zip`` is loaded by SB3 itself, which executes code stored in it."""
     if spec in ANALYTIC:
         return Controller(spec)
@@ -99,10 +89,10 @@ def load_controller(spec: str, *, trust: bool = False) -> Controller:
 
         raise UnknownOptionError(
             f"unknown controller `{spec}`; expected one of: {', '.join(ANALYTIC)}, or a policy "
-            "saved by encircle.training (NAME.safetensors with NAME.json beside it)"
+            "saved by encircle.learning.training (NAME.safetensors with NAME.json beside it)"
         )
     from encircle.exceptions import PolicyError
-    from encircle.policy import load_policy
+    from encircle.learning.policy import load_policy
 
     policy = load_policy(path, trust=trust)
     if policy.action_dim != 1:

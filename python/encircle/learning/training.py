@@ -1,20 +1,20 @@
 """PPO training with parameter sharing over all pursuers, driven by an experiment.
 
-:func:`train` runs one training seed of an :class:`encircle.experiment.Experiment` (what an
+:func:`train` runs one training seed of an :class:`encircle.learning.experiment.Experiment` (what an
 experiment file says; ``encircle train FILE`` runs every seed of a file): it builds
 ``EncircleVecEnv(num_envs, env)`` (every pursuer of every environment one SB3 slot sharing one
 policy), wrapped in ``VecMonitor``, the residual ramp and ``VecNormalize`` as the
 ``[controller]`` table asks, trains stable-baselines3's PPO and writes into its folder:
 
 - ``policy.safetensors`` + ``policy.json``: the final policy in the safe format of
-  :mod:`encircle.policy` (with the environment configuration, the observation normalisation,
-  the experiment, the budget and the wall-clock time split into environment, rollout and
-  update), which :func:`encircle.evaluation.load_controller` reads back without executing
-  anything;
+  :mod:`encircle.learning.policy` (with the environment configuration, the observation
+  normalisation, the experiment, the budget and the wall-clock time split into environment, rollout
+  and update), which :func:`encircle.learning.evaluation.load_controller` reads back without
+  executing anything;
 - ``best.safetensors`` + ``best.json``: the policy of the periodic evaluation with the highest
   success rate (no collision and enclosed), if there is an evaluation;
 - ``evaluations.json``: every periodic evaluation (timesteps and the report of
-  :func:`encircle.evaluation.report`);
+  :func:`encircle.learning.evaluation.report`);
 - ``checkpoints/policy-<timesteps>.safetensors`` (+ ``.json``), safe format too;
 - ``tensorboard/``: SB3's scalars plus ``eval/*`` (collision rate and its Wilson interval,
   success rate, enclosed fraction, median time to enclose, median and 5th-percentile minimum
@@ -46,8 +46,8 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from encircle import atomic
 from encircle.config import EnvConfig
 from encircle.exceptions import UnknownKeywordError
-from encircle.experiment import ControllerTable, EvaluationTable, Experiment, PPOTable
-from encircle.policy import torch_threads
+from encircle.learning.experiment import ControllerTable, EvaluationTable, Experiment, PPOTable
+from encircle.learning.policy import torch_threads
 
 __all__ = ["ThreadedPPO", "build", "experiment_of", "ppo_arguments", "run_experiment", "train"]
 
@@ -274,7 +274,7 @@ def run_experiment(
 
 
 def _save(model: Any, path: Path, meta: dict[str, Any], **extra: Any) -> Path:
-    from encircle.policy import save_policy
+    from encircle.learning.policy import save_policy
 
     info = {k: v for k, v in meta.items() if k != "env_config"}
     return save_policy(model, path, env_config=meta["env_config"], extra={**info, **extra})
@@ -471,8 +471,8 @@ class PeriodicEvaluation(BaseCallback):
         return True
 
     def evaluate(self) -> dict[str, Any]:
-        from encircle import evaluation
-        from encircle.policy import policy_of
+        from encircle.learning import evaluation
+        from encircle.learning.policy import policy_of
 
         policy = policy_of(self.model, env_config=self.meta["env_config"])
         controller = evaluation.Controller("policy", policy, self.meta["env_config"])

@@ -1,9 +1,9 @@
 """The one video writer: RGB frames to an animated GIF (Pillow) or an MP4 (ffmpeg).
 
-Used by :func:`encircle.plotting.animate` (matplotlib frames) and
-:func:`encircle.recording.record_episode` (frames of :class:`encircle.render.Renderer`). Frames
-are consumed one at a time, so a caller may hand over a view of a buffer that it overwrites for
-the next frame.
+Used by :func:`encircle.visual.plotting.animate` (matplotlib frames) and
+:func:`encircle.visual.recording.record_episode` (frames of
+:class:`encircle.visual.render.Renderer`). Frames are consumed one at a time, so a caller may hand
+over a view of a buffer that it overwrites for the next frame.
 """
 
 from __future__ import annotations

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from encircle.pettingzoo_env import EncircleParallelEnv
-from encircle.render import stamp_time
-from encircle.video import save_video
+from encircle.envs.pettingzoo_env import EncircleParallelEnv
+from encircle.visual.render import stamp_time
+from encircle.visual.video import save_video
 
 __all__ = ["record_episode"]
 

@@ -1,5 +1,5 @@
 """The encircle PettingZoo ParallelEnv (``encircle_v1``): the page is
-:func:`encircle.env_page.page`, shown by ``help(encircle.parallel_env)``."""
+:func:`encircle.envs.page.page`, shown by ``help(encircle.parallel_env)``."""
 
 from __future__ import annotations
 
@@ -10,24 +10,23 @@ import numpy as np
 
 from encircle.extras import needed
 
-with needed("encircle.pettingzoo_env"):
+with needed("encircle.envs.pettingzoo_env"):
     from gymnasium import spaces
     from gymnasium.utils import EzPickle
     from pettingzoo import ParallelEnv
 
 from encircle import _native
-from encircle.actions import IgnoredActions
-from encircle.batch_env import engine_snapshot
-from encircle.config import EnvConfig, env_config
+from encircle.config import EnvConfig
+from encircle.envs.engine import EngineFront, engine_snapshot
+from encircle.envs.spaces import state_space
 from encircle.exceptions import ActionError, RenderWarning, SnapshotError
-from encircle.spaces import action_space, observation_space, state_space
 
 __all__ = ["EncircleParallelEnv"]
 
 RENDER_FPS = 20
 
 
-class EncircleParallelEnv(ParallelEnv, EzPickle):
+class EncircleParallelEnv(ParallelEnv, EzPickle, EngineFront):
     """See ``help(encircle.parallel_env)`` for spaces, reward, termination and arguments."""
 
     metadata = {  # noqa: RUF012 - PettingZoo reads this class attribute
@@ -47,9 +46,8 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
                 f"{self.metadata['render_modes']}"
             )
         self.render_mode = render_mode
-        config = env_config("parallel_env", config, changes)
         # Episodes end under the caller's control, so the core never resets by itself.
-        self._core = _native.EnvBatch(1, config, autoreset_mode="disabled")
+        space, action = self._open("parallel_env", 1, config, changes, autoreset_mode="disabled")
         n = self._core.n_pursuers
         self.possible_agents = [f"pursuer_{i}" for i in range(n)]
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
@@ -57,7 +55,6 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         self._needs_action = [mode != "analytic" for mode in self._core.control]
         # Pursuers join and leave: `agents` changes beyond episode ends, infos carry "left".
         self._scheduled = self._core.has_schedule
-        self._ignored = IgnoredActions(self._core.control)
         self._actions = np.zeros((1, n))
         c = self._core
         # Row views of the engine's output buffers, which every step and restore writes in
@@ -73,11 +70,8 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
             c.law_accel[0],
             c.saturated[0],
         )
-        space = observation_space(
-            self._core.obs_dim, target_velocity=config.observe_target_velocity
-        )
         self.observation_spaces = dict.fromkeys(self.possible_agents, space)
-        self.action_spaces = dict.fromkeys(self.possible_agents, action_space())
+        self.action_spaces = dict.fromkeys(self.possible_agents, action)
         self.state_space = state_space(n)
         self._renderer: Any = None
         self._extent = 3.0 * self._core.params.radius
@@ -89,16 +83,6 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
 
     def action_space(self, agent: str) -> spaces.Box:
         return self.action_spaces[agent]
-
-    @property
-    def core(self) -> _native.EnvBatch:
-        """The native batch of one environment underneath."""
-        return self._core
-
-    @property
-    def config(self) -> EnvConfig:
-        """The configuration."""
-        return self._core.config
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
@@ -271,7 +255,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle):
         return None
 
     def _frame(self) -> np.ndarray:
-        from encircle.render import Renderer
+        from encircle.visual.render import Renderer
 
         if self._renderer is None:
             p = self._core.params

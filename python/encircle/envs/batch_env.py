@@ -29,27 +29,13 @@ from typing import Any
 
 import numpy as np
 
-from encircle import _native
-from encircle.actions import IgnoredActions
-from encircle.config import EnvConfig, env_config
-from encircle.exceptions import SnapshotError
-from encircle.spaces import action_space, observation_space
+from encircle.config import EnvConfig
+from encircle.envs.engine import EngineFront, engine_snapshot
 
 __all__ = ["BatchEnv"]
 
 
-def engine_snapshot(state: Any, owner: str) -> bytes:
-    """The engine's bytes in ``state``, a ``state_dict()`` of ``owner``."""
-    engine = state.get("engine") if isinstance(state, dict) else None
-    if not isinstance(engine, bytes):
-        raise SnapshotError(
-            f"{owner}.load_state_dict() needs a dict from {owner}.state_dict() with the engine's "
-            f"bytes under 'engine'; got {type(state).__name__}"
-        )
-    return engine
-
-
-class BatchEnv:
+class BatchEnv(EngineFront):
     """``BatchEnv(num_envs, config=None, *, threads=None, autoreset_mode=None, **changes)``.
 
     ``config`` is an :class:`encircle.EnvConfig` (default: the defaults) and ``changes`` its
@@ -65,27 +51,12 @@ class BatchEnv:
         autoreset_mode: str | None = None,
         **changes: Any,
     ) -> None:
-        config = env_config("BatchEnv", config, changes)
-        self._core = _native.EnvBatch(
-            num_envs, config, threads=threads, autoreset_mode=autoreset_mode
+        self.single_observation_space, self.single_action_space = self._open(
+            "BatchEnv", num_envs, config, changes, threads=threads, autoreset_mode=autoreset_mode
         )
-        self._ignored = IgnoredActions(self._core.control)
         self.metadata = {"autoreset_mode": self._core.autoreset_mode}
         self.num_envs = num_envs
         self.n_pursuers = self._core.n_pursuers
-        self.single_observation_space = observation_space(
-            self._core.obs_dim, target_velocity=config.observe_target_velocity
-        )
-        self.single_action_space = action_space()
-
-    @property
-    def config(self) -> EnvConfig:
-        """The configuration."""
-        return self._core.config
-
-    @property
-    def core(self) -> _native.EnvBatch:
-        return self._core
 
     def reset(self, seed: int | list[int] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Resets every environment; returns obs (num_envs, n, obs_dim) and infos."""

@@ -2,7 +2,7 @@
 ``docs/environment.md``. Its argument table is generated from the one schema
 (``EnvConfig.fields()``), so the page cannot drift from the defaults.
 
-Regenerate the committed file with ``python -m encircle.env_page docs/environment.md``
+Regenerate the committed file with ``python -m encircle.envs.page docs/environment.md``
 (``tests/test_env_page.py`` fails while it is out of date).
 """
 
@@ -235,7 +235,7 @@ def page() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m encircle.env_page [PATH]``: writes the page to PATH (default stdout)."""
+    """``python -m encircle.envs.page [PATH]``: writes the page to PATH (default stdout)."""
     args = sys.argv[1:] if argv is None else argv
     if args:
         Path(args[0]).write_text(page(), encoding="utf-8")

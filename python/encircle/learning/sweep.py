@@ -23,7 +23,7 @@ is optional; unknown keys and wrong types are :class:`encircle.ConfigError` nami
     note = "full authority"
 
 Each (variant, seed) is one Ray Tune trial (:func:`run_trial`): it trains that seed with
-:func:`encircle.training.train` into ``OUT/<variant>/s<seed>/`` (the layout of ``encircle
+:func:`encircle.learning.training.train` into ``OUT/<variant>/s<seed>/`` (the layout of ``encircle
 train``: ``policy.safetensors``, ``best.safetensors``, ``evaluations.json``, TensorBoard) and
 evaluates the final and the best policy on the held-out episodes, written to
 ``OUT/<variant>/s<seed>/heldout.json`` (every episode's record) and reported to Tune. The
@@ -31,7 +31,7 @@ analytic baselines run on the same episodes in the driver (``OUT/baselines/<name
 ``sliding-mode`` (the paper's law), ``no-avoidance`` (the law without the repulsion) and
 ``remedied`` (the law with ``GuidanceParams.remedied()``). Finally :func:`write_report` writes
 ``OUT/results.md``, ``OUT/results.json`` and ``OUT/profile.png`` (the statistics of
-:mod:`encircle.aggregate`).
+:mod:`encircle.learning.aggregate`).
 
 The held-out episodes are those of the base experiment's ``[env]`` (scenario, pursuers, episode
 length, enclose tolerance); a learned policy keeps the rest of its own configuration (its
@@ -53,7 +53,6 @@ import json
 import math
 import re
 import shutil
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,7 +63,7 @@ import numpy as np
 from encircle import atomic
 from encircle.analysis import wilson_interval
 from encircle.exceptions import ConfigError, EncircleError, UnknownKeywordError, UnknownOptionError
-from encircle.experiment import (
+from encircle.learning.experiment import (
     Experiment,
     _check_fields,
     _refuse_unknown,
@@ -72,11 +71,6 @@ from encircle.experiment import (
     read_toml,
 )
 from encircle.tables import markdown_table
-
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover - Python 3.10
-    pass
 
 __all__ = ["HeldOut", "Sweep", "Variant", "load_sweep", "run_sweep", "run_trial", "write_report"]
 
@@ -330,9 +324,9 @@ def heldout_config(base: Experiment, radius: float, params: Any = None) -> Any:
 
 def evaluate(controller: Any, episodes: Any, heldout: HeldOut) -> dict[str, Any]:
     """Runs `controller` on the held-out episodes (configuration `episodes`, at the largest
-    radius) and returns its report (:func:`encircle.evaluation.report`), the collision rate at
-    every radius with its Wilson interval, and every episode's record."""
-    from encircle import evaluation
+    radius) and returns its report (:func:`encircle.learning.evaluation.report`), the collision
+    rate at every radius with its Wilson interval, and every episode's record."""
+    from encircle.learning import evaluation
 
     start = time.perf_counter()
     records = evaluation.run_episodes(
@@ -370,7 +364,7 @@ def run_trial(plan: dict[str, Any], variant: str, seed: int) -> dict[str, Any]:
     """One trial: trains `seed` of `variant` into ``OUT/<variant>/s<seed>`` (removed first: a
     retried trial starts over), evaluates its final and best policies on the held-out
     episodes, writes ``heldout.json`` there and returns the scalars reported to Tune."""
-    from encircle import evaluation, training
+    from encircle.learning import evaluation, training
 
     (spec,) = [v for v in plan["variants"] if v["name"] == variant]
     exp = Experiment.from_dict(spec["experiment"]).with_changes({"seeds": [seed]})
@@ -448,7 +442,7 @@ def _trainable(config: dict[str, Any], plan: dict[str, Any]) -> None:
 def run_baselines(plan: dict[str, Any]) -> list[Path]:
     """Evaluates the analytic baselines on the held-out episodes into ``OUT/baselines``."""
     import encircle
-    from encircle import evaluation
+    from encircle.learning import evaluation
 
     base = Experiment.from_dict(plan["base"])
     heldout = HeldOut(**plan["heldout"])
@@ -584,7 +578,7 @@ def summarize(
     """The numbers of the results page: per variant and policy (final, best), the mean and IQM
     over seeds of the collision rate at each radius with bootstrap intervals and the
     probability of improvement over each baseline at the largest radius."""
-    from encircle import aggregate
+    from encircle.learning import aggregate
 
     reps = plan["bootstrap_reps"]
     largest = _radius_key(max(plan["heldout"]["radii"]))
@@ -626,12 +620,8 @@ def summarize(
 def write_report(out: str | Path) -> list[Path]:
     """Writes ``results.md``, ``results.json`` and ``profile.png`` into `out` from the trials
     and baselines saved there (what ``encircle sweep --report-only`` does)."""
-    from encircle import aggregate
-
     out = Path(out).resolve()
     plan, baselines, trials = load_results(out)
-    radii = plan["heldout"]["radii"]
-    keys = [_radius_key(r) for r in radii]
     variants = summarize(plan, baselines, trials)
     done = {(t["variant"], t["seed"]) for t in trials}
     missing = [
@@ -640,29 +630,53 @@ def write_report(out: str | Path) -> list[Path]:
         for s in plan["seeds"]
         if (v["name"], s) not in done
     ]
-    h = plan["heldout"]
-    first, n = h["first_seed"], h["episodes"]
+    lines = _report_lines(out, plan, baselines, trials, variants)
+    if missing:
+        lines += [f"**Missing trials** (failed or not run): {', '.join(missing)}.", ""]
+    lines += ["![performance profile of the minimum separation](profile.png)", ""]
+    written = _write_profile(out, plan, baselines, trials)
+    summary = {
+        "heldout": plan["heldout"],
+        "seeds": plan["seeds"],
+        "baselines": {
+            name: {k: v for k, v in b["final"].items() if k != "episodes"}
+            for name, b in baselines.items()
+        },
+        "variants": variants,
+        "trials": [
+            {
+                "variant": t["variant"],
+                "seed": t["seed"],
+                "timesteps": t["timesteps"],
+                "train_seconds": t["train_seconds"],
+                **{
+                    w: {k: v for k, v in t[w].items() if k != "episodes"}
+                    for w in ("final", "best")
+                    if w in t
+                },
+            }
+            for t in trials
+        ],
+        "missing": missing,
+    }
+    written.append(atomic.write_text(out / "results.json", json.dumps(summary, indent=1) + "\n"))
+    written.append(atomic.write_text(out / "results.md", "\n".join(lines)))
+    return written
+
+
+def _report_lines(
+    out: Path,
+    plan: dict[str, Any],
+    baselines: dict[str, Any],
+    trials: list[dict[str, Any]],
+    variants: dict[str, Any],
+) -> list[str]:
+    """The results page up to its list of variants: the episodes, the baselines, the
+    statistics across seeds and every seed's outcome."""
+    radii = plan["heldout"]["radii"]
+    keys = [_radius_key(r) for r in radii]
+    first, n = plan["heldout"]["first_seed"], plan["heldout"]["episodes"]
     episodes = Experiment.from_dict(plan["base"]).env
-
-    def rate(r: dict[str, Any]) -> str:
-        lo, hi = r["ci95"]
-        return f"{r['rate']:.3f} [{lo:.3f}, {hi:.3f}]"
-
-    def estimate(s: dict[str, float], what: str) -> str:
-        return f"{s[what]:.3f} [{s[what + '_lo']:.3f}, {s[what + '_hi']:.3f}]"
-
-    def outcome(result: dict[str, Any]) -> list[str]:
-        rep = result["report"]
-        tte = rep["time_to_enclose"]
-        return [
-            *(rate(result["rates"][k]) for k in keys),
-            f"{rep['success_rate']:.3f}",
-            f"{tte['enclosed_fraction']:.3f}",
-            "-" if tte["median"] is None else f"{tte['median']:.1f}",
-            f"{rep['effort_l1']:.0f}",
-            f"{rep['saturation_fraction']:.3f}",
-        ]
-
     outcome_heads = [
         *(f"collision rate at {r:g} m [95% CI]" for r in radii),
         "success",
@@ -693,10 +707,63 @@ def write_report(out: str | Path) -> list[Path]:
             "",
             markdown_table(
                 ["baseline", *outcome_heads],
-                [[name, *outcome(b["final"])] for name, b in baselines.items()],
+                [[name, *_outcome(b["final"], keys)] for name, b in baselines.items()],
             ),
         ]
-    lines += ["## Across seeds", ""]
+    heads = [
+        "variant",
+        "policy",
+        "seeds",
+        *(h for r in radii for h in (f"mean rate at {r:g} m", f"IQM rate at {r:g} m")),
+        *(f"P(better than {name})" for name in baselines),
+        "enclosed (mean)",
+    ]
+    lines += ["## Across seeds", "", markdown_table(heads, _across_seeds_rows(variants, keys))]
+    order = [v["name"] for v in plan["variants"]]
+    seed_rows = [
+        [t["variant"], str(t["seed"]), which, str(t[which]["timesteps"]), *_outcome(t[which], keys)]
+        for t in sorted(trials, key=lambda t: (order.index(t["variant"]), t["seed"]))
+        for which in ("final", "best")
+        if which in t
+    ]
+    lines += ["## Per seed", ""]
+    lines.append(
+        markdown_table(["variant", "seed", "policy", "decisions", *outcome_heads], seed_rows)
+    )
+    notes = [
+        f"- **{v['name']}** (`{json.dumps(v['set'])}`): {v['note'] or '-'}"
+        for v in plan["variants"]
+    ]
+    return [*lines, "## Variants", "", *notes, ""]
+
+
+def _outcome(result: dict[str, Any], keys: list[str]) -> list[str]:
+    """The cells of one evaluated policy: its collision rate at each radius (key), success,
+    enclosed fraction, median time to enclose, effort and saturation."""
+    rep = result["report"]
+    tte = rep["time_to_enclose"]
+    return [
+        *(_rate(result["rates"][k]) for k in keys),
+        f"{rep['success_rate']:.3f}",
+        f"{tte['enclosed_fraction']:.3f}",
+        "-" if tte["median"] is None else f"{tte['median']:.1f}",
+        f"{rep['effort_l1']:.0f}",
+        f"{rep['saturation_fraction']:.3f}",
+    ]
+
+
+def _rate(r: dict[str, Any]) -> str:
+    lo, hi = r["ci95"]
+    return f"{r['rate']:.3f} [{lo:.3f}, {hi:.3f}]"
+
+
+def _estimate(s: dict[str, float], what: str) -> str:
+    return f"{s[what]:.3f} [{s[what + '_lo']:.3f}, {s[what + '_hi']:.3f}]"
+
+
+def _across_seeds_rows(variants: dict[str, Any], keys: list[str]) -> list[list[str]]:
+    """Per variant and policy: the mean and IQM rates at each radius, P(better) than each
+    baseline and the mean enclosed fraction."""
     rows = []
     for name, entry in variants.items():
         for which in ("final", "best"):
@@ -712,8 +779,8 @@ def write_report(out: str | Path) -> list[Path]:
                         cell
                         for k in keys
                         for cell in (
-                            estimate(agg["collision_rate"][k], "mean"),
-                            estimate(agg["collision_rate"][k], "iqm"),
+                            _estimate(agg["collision_rate"][k], "mean"),
+                            _estimate(agg["collision_rate"][k], "iqm"),
                         )
                     ),
                     *(
@@ -723,44 +790,16 @@ def write_report(out: str | Path) -> list[Path]:
                     f"{agg['enclosed_fraction_mean']:.3f}",
                 ]
             )
-    heads = [
-        "variant",
-        "policy",
-        "seeds",
-        *(h for r in radii for h in (f"mean rate at {r:g} m", f"IQM rate at {r:g} m")),
-        *(f"P(better than {name})" for name in baselines),
-        "enclosed (mean)",
-    ]
-    lines.append(markdown_table(heads, rows))
-    lines += ["## Per seed", ""]
-    seed_rows = []
-    for t in sorted(
-        trials, key=lambda t: ([v["name"] for v in plan["variants"]].index(t["variant"]), t["seed"])
-    ):
-        for which in ("final", "best"):
-            if which in t:
-                seed_rows.append(
-                    [
-                        t["variant"],
-                        str(t["seed"]),
-                        which,
-                        str(t[which]["timesteps"]),
-                        *outcome(t[which]),
-                    ]
-                )
-    lines.append(
-        markdown_table(["variant", "seed", "policy", "decisions", *outcome_heads], seed_rows)
-    )
-    notes = [
-        f"- **{v['name']}** (`{json.dumps(v['set'])}`): {v['note'] or '-'}"
-        for v in plan["variants"]
-    ]
-    lines += ["## Variants", "", *notes, ""]
-    if missing:
-        lines += [f"**Missing trials** (failed or not run): {', '.join(missing)}.", ""]
-    lines += ["![performance profile of the minimum separation](profile.png)", ""]
+    return rows
 
-    # The profile: per-episode minimum separations of the final policies (seeds x episodes).
+
+def _write_profile(
+    out: Path, plan: dict[str, Any], baselines: dict[str, Any], trials: list[dict[str, Any]]
+) -> list[Path]:
+    """``profile.png``: the performance profile of the per-episode minimum separations of the
+    final policies (seeds x episodes) and the baselines; no file when there is nothing."""
+    from encircle.learning import aggregate
+
     scores: dict[str, np.ndarray] = {}
     for v in plan["variants"]:
         runs = [_min_distances(t["final"]) for t in trials if t["variant"] == v["name"]]
@@ -768,47 +807,21 @@ def write_report(out: str | Path) -> list[Path]:
             scores[v["name"]] = np.stack(runs)
     for name, b in baselines.items():
         scores[name] = _min_distances(b["final"])[None, :]
-    written = []
-    if scores:
-        taus = np.linspace(0.0, 4.0 * max(radii), 81)
-        profiles, bands = aggregate.performance_profile(
-            scores, taus, reps=min(plan["bootstrap_reps"], 500)
+    if not scores:
+        return []
+    radii = plan["heldout"]["radii"]
+    taus = np.linspace(0.0, 4.0 * max(radii), 81)
+    profiles, bands = aggregate.performance_profile(
+        scores, taus, reps=min(plan["bootstrap_reps"], 500)
+    )
+    target = out / "profile.png"
+    with atomic.replacing(target) as temp:
+        aggregate.plot_profile(
+            profiles,
+            bands,
+            taus,
+            temp,
+            radii=radii,
+            title=f"{plan['heldout']['episodes']} held-out episodes; final policies, all seeds",
         )
-        target = out / "profile.png"
-        with atomic.replacing(target) as temp:
-            aggregate.plot_profile(
-                profiles,
-                bands,
-                taus,
-                temp,
-                radii=radii,
-                title=f"{n} held-out episodes; final policies, all seeds",
-            )
-        written.append(target)
-    summary = {
-        "heldout": h,
-        "seeds": plan["seeds"],
-        "baselines": {
-            name: {k: v for k, v in b["final"].items() if k != "episodes"}
-            for name, b in baselines.items()
-        },
-        "variants": variants,
-        "trials": [
-            {
-                "variant": t["variant"],
-                "seed": t["seed"],
-                "timesteps": t["timesteps"],
-                "train_seconds": t["train_seconds"],
-                **{
-                    w: {k: v for k, v in t[w].items() if k != "episodes"}
-                    for w in ("final", "best")
-                    if w in t
-                },
-            }
-            for t in trials
-        ],
-        "missing": missing,
-    }
-    written.append(atomic.write_text(out / "results.json", json.dumps(summary, indent=1) + "\n"))
-    written.append(atomic.write_text(out / "results.md", "\n".join(lines)))
-    return written
+    return [target]

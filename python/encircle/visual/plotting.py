@@ -22,18 +22,20 @@ import numpy as np
 
 from encircle.extras import needed
 
-with needed("encircle.plotting"):
+with needed("encircle.visual.plotting"):
     from matplotlib import colormaps
     from matplotlib.artist import Artist
     from matplotlib.axes import Axes
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import PathCollection
     from matplotlib.figure import Figure
     from matplotlib.gridspec import SubplotSpec
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle
+    from matplotlib.quiver import Quiver
 
 from encircle.analysis import clockwise_order, format_order, wrap_angle
-from encircle.video import save_video
+from encircle.visual.video import save_video
 
 __all__ = [
     "TrajectoryLike",
@@ -123,46 +125,11 @@ def plot_overview(
             f"\nclockwise end {format_order(clockwise_order(run, -1))}"
         )
     ax_traj.set_title(heading)
-
-    t_step = run.times[:-1]
-    _plot_series(ax_err, run.times, run.range_error, colours)
-    ax_err.axhline(0.0, color="0.6", lw=0.8, zorder=0)
-    ax_err.set_ylabel("$e_i$ [m]")
-    ax_err.set_title("(b) Error variables and sliding manifold")
-    _plot_series(ax_slide, t_step, run.sliding, colours)
-    ax_slide.axhline(0.0, color="0.6", lw=0.8, zorder=0)
-    ax_slide.set_ylabel("$S_i$ [m/s]")
-    ax_slide.set_xlabel("time [s]")
-
-    many = n > MAX_PURSUER_LINES
-    if many:
-        pair = _closest_pair(run)
-        _draw_band(ax_acc, t_step, run.accel)
-        for i in pair:
-            # Its median in each bin: a chattering pursuer's own samples would cover the band.
-            centres, q = _band_quantiles(t_step, run.accel[:, i : i + 1])
-            ax_acc.plot(centres, q[2], color=colours[i], lw=1.2, label=f"{_label(i)}, median")
-        ax_acc.legend(loc="lower left", fontsize=8, ncols=2, title=_pair_title(run))
-        ax_acc.set_title(f"(c) Lateral accelerations: bands over the {n} pursuers")
-    else:
-        _plot_series(ax_acc, t_step, run.accel, colours)
-        ax_acc.set_title("(c) Lateral accelerations")
-    ax_acc.set_ylabel("$a_i$ [m/s$^2$]")
-    ax_acc.set_xlabel("time [s]")
-
-    _plot_series(ax_dist, run.times, run.min_distance[:, None], ["k"])
-    ax_dist.axhline(
-        collision_radius,
-        color="k",
-        ls="--",
-        lw=1.0,
-        label=f"collision radius {collision_radius:g} m",
-    )
-    ax_dist.legend(loc="best", fontsize=8)
-    ax_dist.set_ylim(bottom=0.0)
-    ax_dist.set_ylabel("$r_{ij}^{\\min}$ [m]")
-    ax_dist.set_title("(d) Inter-pursuer distances and angular spacings")
-    if many:
+    _draw_errors(ax_err, ax_slide, run, colours)
+    pair = _closest_pair(run) if n > MAX_PURSUER_LINES else None
+    _draw_accelerations(ax_acc, run, colours, pair)
+    _draw_distance(ax_dist, run, collision_radius)
+    if pair is not None:
         _draw_spacing_band(ax_psi, run, colours, pair)
     else:
         _draw_spacings(ax_psi, run, colours)
@@ -186,6 +153,57 @@ def plot_overview(
         fig.suptitle(title)
     _save(fig, path)
     return fig
+
+
+def _draw_errors(ax_err: Axes, ax_slide: Axes, run: _Run, colours: Sequence[Colour]) -> None:
+    """Panel (b) of the overview: the range errors e_i over the sliding variables S_i."""
+    _plot_series(ax_err, run.times, run.range_error, colours)
+    ax_err.axhline(0.0, color="0.6", lw=0.8, zorder=0)
+    ax_err.set_ylabel("$e_i$ [m]")
+    ax_err.set_title("(b) Error variables and sliding manifold")
+    _plot_series(ax_slide, run.times[:-1], run.sliding, colours)
+    ax_slide.axhline(0.0, color="0.6", lw=0.8, zorder=0)
+    ax_slide.set_ylabel("$S_i$ [m/s]")
+    ax_slide.set_xlabel("time [s]")
+
+
+def _draw_accelerations(
+    ax: Axes, run: _Run, colours: Sequence[Colour], pair: tuple[int, int] | None
+) -> None:
+    """Panel (c) of the overview: one line per pursuer, or (with the closest ``pair`` of a
+    swarm) bands over all pursuers with the pair's medians over them."""
+    t_step = run.times[:-1]
+    if pair is not None:
+        n = run.states.shape[1]
+        _draw_band(ax, t_step, run.accel)
+        for i in pair:
+            # Its median in each bin: a chattering pursuer's own samples would cover the band.
+            centres, q = _band_quantiles(t_step, run.accel[:, i : i + 1])
+            ax.plot(centres, q[2], color=colours[i], lw=1.2, label=f"{_label(i)}, median")
+        ax.legend(loc="lower left", fontsize=8, ncols=2, title=_pair_title(run))
+        ax.set_title(f"(c) Lateral accelerations: bands over the {n} pursuers")
+    else:
+        _plot_series(ax, t_step, run.accel, colours)
+        ax.set_title("(c) Lateral accelerations")
+    ax.set_ylabel("$a_i$ [m/s$^2$]")
+    ax.set_xlabel("time [s]")
+
+
+def _draw_distance(ax: Axes, run: _Run, collision_radius: float) -> None:
+    """The upper half of panel (d): the minimum inter-pursuer distance and the collision
+    radius [m]."""
+    _plot_series(ax, run.times, run.min_distance[:, None], ["k"])
+    ax.axhline(
+        collision_radius,
+        color="k",
+        ls="--",
+        lw=1.0,
+        label=f"collision radius {collision_radius:g} m",
+    )
+    ax.legend(loc="best", fontsize=8)
+    ax.set_ylim(bottom=0.0)
+    ax.set_ylabel("$r_{ij}^{\\min}$ [m]")
+    ax.set_title("(d) Inter-pursuer distances and angular spacings")
 
 
 def plot_snapshots(
@@ -299,15 +317,9 @@ def animate(
     xlim, ylim = _square_limits(run)
     arrow = 0.06 * (xlim[1] - xlim[0])
     moving = run.target_moves
-    target_artists: list[Artist] = []
-    if moving:
-        # The target, its circle and its path so far move with it, drawn every frame.
-        target_path = ax.plot([], [], color="k", ls=":", lw=1.2, zorder=1)[0]
-        target_circle = Circle((0.0, 0.0), run.radius, fill=False, ls="--", lw=1.0, ec="k")
-        ax.add_patch(target_circle)
-        target_mark = ax.plot([], [], marker="x", color="k", ms=9, mew=2, ls="none", zorder=5)[0]
-        target_artists = [target_path, target_circle, target_mark]
-    else:
+    # The target, its circle and its path so far move with it, drawn every frame.
+    target_path, target_circle, target_mark = _moving_target(ax, run) if moving else (None,) * 3
+    if not moving:
         _draw_scene(ax, run)
     ax.set_xlim(xlim)
     ax.set_ylim(ylim)
@@ -315,40 +327,11 @@ def animate(
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
-    trails = [ax.plot([], [], color=c, lw=1.2)[0] for c in colours]
-    dots = ax.scatter(
-        run.states[0, :, 0],
-        run.states[0, :, 1],
-        c=colours,
-        s=30,
-        edgecolors="k",
-        linewidths=0.5,
-        zorder=3,
-    )
-    # Finite start points: a quiver keeps an arrow whose first position is NaN (a schedule's
-    # joiner) hidden for good. Each frame sets the positions.
-    heads = ax.quiver(
-        np.nan_to_num(run.states[0, :, 0]),
-        np.nan_to_num(run.states[0, :, 1]),
-        np.zeros(n),
-        np.zeros(n),
-        color=colours,
-        angles="xy",
-        scale_units="xy",
-        scale=1.0,
-        width=0.005,
-        zorder=4,
-    )
+    trails, dots, heads = _pursuer_artists(ax, run, colours)
     # A legend in the static background, not labels riding along: each moving text costs about
     # as much to draw as everything else in the frame.
     fig.legend(handles=_pursuer_handles(colours), loc="outside right upper", fontsize=8)
-    discs = []
-    if collision_radius is not None:
-        for i in range(n):
-            disc = Circle((0.0, 0.0), collision_radius / 2.0, ec="k", lw=0, zorder=3.5)
-            disc.set_facecolor((*colours[i][:3], 0.3))
-            ax.add_patch(disc)
-            discs.append(disc)
+    discs = [] if collision_radius is None else _collision_discs(ax, colours, collision_radius)
     obstacles = [
         Circle(tuple(run.obstacles[0, k]), r, color=OBSTACLE_COLOUR, alpha=0.6, lw=0, zorder=2)
         for k, r in enumerate(run.obstacle_radius)
@@ -386,10 +369,66 @@ def animate(
             target_circle.set_center(tuple(run.target_states[k]))
             target_mark.set_data([run.target_states[k, 0]], [run.target_states[k, 1]])
 
-    dynamic = [*target_artists, *obstacles, *trails, *discs, dots, heads, clock]
+    targets = [target_path, target_circle, target_mark] if moving else []
+    dynamic = [*targets, *obstacles, *trails, *discs, dots, heads, clock]
     frames = _blit_frames(fig, dynamic, update, ks)
     save_video(frames, path, fps=frame_rate)
     return path
+
+
+def _moving_target(ax: Axes, run: _Run) -> tuple[Line2D, Circle, Line2D]:
+    """The artists of a moving target in an animation: its path so far, its circle of radius
+    r_d and its mark, placed by each frame."""
+    target_path = ax.plot([], [], color="k", ls=":", lw=1.2, zorder=1)[0]
+    target_circle = Circle((0.0, 0.0), run.radius, fill=False, ls="--", lw=1.0, ec="k")
+    ax.add_patch(target_circle)
+    target_mark = ax.plot([], [], marker="x", color="k", ms=9, mew=2, ls="none", zorder=5)[0]
+    return target_path, target_circle, target_mark
+
+
+def _pursuer_artists(
+    ax: Axes, run: _Run, colours: Sequence[Colour]
+) -> tuple[list[Line2D], PathCollection, Quiver]:
+    """The pursuers' artists in an animation: trails, dots and heading arrows, placed by each
+    frame."""
+    n = run.states.shape[1]
+    trails = [ax.plot([], [], color=c, lw=1.2)[0] for c in colours]
+    dots = ax.scatter(
+        run.states[0, :, 0],
+        run.states[0, :, 1],
+        c=colours,
+        s=30,
+        edgecolors="k",
+        linewidths=0.5,
+        zorder=3,
+    )
+    # Finite start points: a quiver keeps an arrow whose first position is NaN (a schedule's
+    # joiner) hidden for good. Each frame sets the positions.
+    heads = ax.quiver(
+        np.nan_to_num(run.states[0, :, 0]),
+        np.nan_to_num(run.states[0, :, 1]),
+        np.zeros(n),
+        np.zeros(n),
+        color=colours,
+        angles="xy",
+        scale_units="xy",
+        scale=1.0,
+        width=0.005,
+        zorder=4,
+    )
+    return trails, dots, heads
+
+
+def _collision_discs(ax: Axes, colours: Sequence[Colour], collision_radius: float) -> list[Circle]:
+    """One disc of half ``collision_radius`` [m] per pursuer (two touch exactly at a
+    collision), placed by each frame."""
+    discs = []
+    for colour in colours:
+        disc = Circle((0.0, 0.0), collision_radius / 2.0, ec="k", lw=0, zorder=3.5)
+        disc.set_facecolor((*colour[:3], 0.3))
+        ax.add_patch(disc)
+        discs.append(disc)
+    return discs
 
 
 def _frame_samples(

@@ -1,7 +1,8 @@
-"""The figures of the reproduction study (:mod:`encircle.study`) beyond the run overviews.
+"""The figures of the reproduction study (:mod:`encircle.paper.study`) beyond the run overviews.
 
 Each function draws numbers the engine recorded or the study computed, on a pyplot-free figure
-(:func:`encircle.plotting.new_figure`), and saves it to ``path``. Units: m, s, m/s, m/s^2; rad.
+(:func:`encircle.visual.plotting.new_figure`), and saves it to ``path``. Units: m, s, m/s, m/s^2;
+rad.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from matplotlib.patches import Circle
 
 import encircle
 from encircle.analysis import CollisionAnatomy, last_steps
-from encircle.plotting import new_figure
+from encircle.visual.plotting import new_figure
 
 __all__ = [
     "plot_anatomy",

@@ -6,7 +6,7 @@ import numpy as np
 
 from encircle.extras import needed
 
-with needed("encircle.spaces"):
+with needed("encircle.envs.spaces"):
     from gymnasium import spaces
 
 __all__ = ["action_space", "observation_space", "state_space"]

@@ -1,7 +1,7 @@
 """Policy files that load without running code: weights as safetensors, architecture as JSON.
 
 A saved policy is two files with one stem, written by :func:`save_policy` (and by
-:func:`encircle.training.train` as ``policy.safetensors`` + ``policy.json``):
+:func:`encircle.learning.training.train` as ``policy.safetensors`` + ``policy.json``):
 
 - ``NAME.safetensors``: the tensors of the stable-baselines3 ``ActorCriticPolicy`` (weights
   only; the safetensors format holds nothing else, so reading it cannot execute code);

@@ -13,7 +13,7 @@ pursuers costs a fraction of a millisecond (``benchmarks/bench_render.py`` measu
 
 The background carries a scale bar in metres; :func:`stamp_time` writes the simulated time into
 a frame. Pillow draws their text (without anti-aliasing, so frames stay flat-coloured and GIFs
-keep exact colours); :func:`encircle.video.save_video` writes the frames to a file.
+keep exact colours); :func:`encircle.visual.video.save_video` writes the frames to a file.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from encircle.extras import needed
 
-with needed("encircle.render"):
+with needed("encircle.visual.render"):
     from PIL import Image, ImageDraw, ImageFont
 
 __all__ = ["Renderer", "stamp_time"]

@@ -21,12 +21,12 @@ import numpy as np
 
 from encircle.extras import needed
 
-with needed("encircle.gym_env"):
+with needed("encircle.envs.gym_env"):
     import gymnasium
 
 from encircle.config import EnvConfig, env_config
+from encircle.envs.pettingzoo_env import RENDER_FPS, EncircleParallelEnv
 from encircle.exceptions import ConfigError
-from encircle.pettingzoo_env import RENDER_FPS, EncircleParallelEnv
 
 __all__ = ["EncircleGymEnv"]
 

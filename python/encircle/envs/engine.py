@@ -1,0 +1,58 @@
+"""What every environment front over the engine opens and shares (:class:`EngineFront`): the
+configuration from ``config=`` and keywords, the engine's batch, the check of actions that the
+control mode ignores, one pursuer's spaces, and the engine's bytes in a ``state_dict()``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from encircle import _native
+from encircle.config import EnvConfig, env_config
+from encircle.envs.actions import IgnoredActions
+from encircle.envs.spaces import action_space, observation_space
+from encircle.exceptions import SnapshotError
+
+__all__ = ["EngineFront", "engine_snapshot"]
+
+
+class EngineFront:
+    """The base of :class:`encircle.BatchEnv`, the PettingZoo ParallelEnv and the SB3 VecEnv:
+    each holds one engine batch, opened by :meth:`_open`."""
+
+    _core: _native.EnvBatch
+    _ignored: IgnoredActions
+
+    def _open(
+        self, caller: str, num_envs: int, config: EnvConfig | None, changes: dict[str, Any], **run
+    ) -> tuple[Any, Any]:
+        """Opens the engine on ``config`` with the keywords ``changes`` (errors name
+        ``caller``); ``run`` are the batch's ``threads`` and ``autoreset_mode``. Returns one
+        pursuer's observation and action spaces."""
+        config = env_config(caller, config, changes)
+        self._core = _native.EnvBatch(num_envs, config, **run)
+        self._ignored = IgnoredActions(self._core.control)
+        space = observation_space(
+            self._core.obs_dim, target_velocity=config.observe_target_velocity
+        )
+        return space, action_space()
+
+    @property
+    def core(self) -> _native.EnvBatch:
+        """The engine's batch underneath."""
+        return self._core
+
+    @property
+    def config(self) -> EnvConfig:
+        """The configuration."""
+        return self._core.config
+
+
+def engine_snapshot(state: Any, owner: str) -> bytes:
+    """The engine's bytes in ``state``, a ``state_dict()`` of ``owner``."""
+    engine = state.get("engine") if isinstance(state, dict) else None
+    if not isinstance(engine, bytes):
+        raise SnapshotError(
+            f"{owner}.load_state_dict() needs a dict from {owner}.state_dict() with the engine's "
+            f"bytes under 'engine'; got {type(state).__name__}"
+        )
+    return engine
