@@ -86,7 +86,7 @@ def test_the_environment_page_is_help_and_the_committed_doc():
     assert encircle.parallel_env is encircle_v1.parallel_env
     assert encircle_v1.parallel_env.__doc__ == page()
     # Every schema field and its default appear in the generated table.
-    for name, default, _unit, _doc in encircle.EnvConfig.fields():
+    for name, default, *_ in encircle.EnvConfig.fields():
         assert f"| `{name}` |" in page()
         if name != "scenario":
             assert f"`{default!r}`" in page()

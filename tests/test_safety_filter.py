@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import EnvConfig, cli, evaluation
+from encircle import EnvConfig, _native, cli, evaluation
 from encircle.exceptions import ConfigError, UnknownOptionError
 
 # Two pursuers head-on 60 m apart, far from the target, and a third far from both.
@@ -158,6 +158,6 @@ def test_circular_formation_is_an_evaluation_controller(tmp_path: Path):
     assert cli.main([*argv, "--out", str(out)]) == 0
     assert json.loads((out / "report.json").read_text())["controller"] == "circular-formation"
     assert EnvConfig(law="circular-formation").law == "circular-formation"
-    with pytest.raises(UnknownOptionError, match="sliding-mode, circular-formation"):
+    with pytest.raises(UnknownOptionError, match=", ".join(_native.law_names())):
         EnvConfig(law="pid")
     assert math.isfinite(evaluation.report(records)["effort_l1"])

@@ -1,6 +1,6 @@
 """Type stubs of the compiled module ``encircle._native`` (checked by mypy.stubtest)."""
 
-from typing import Any, Literal, final
+from typing import Any, Literal, NamedTuple, final
 
 import numpy as np
 import numpy.typing as npt
@@ -8,12 +8,14 @@ import numpy.typing as npt
 __all__ = [
     "EnvBatch",
     "EnvConfig",
+    "FieldDoc",
     "GuidanceParams",
     "Scenario",
     "Trajectory",
     "__version__",
     "_panic",
     "guidance_accel",
+    "law_names",
     "memory_limit",
     "nearest_colliding",
     "set_memory_limit",
@@ -189,6 +191,7 @@ def simulate(
     collision_radius: float | None = None,
     enclose_tolerance: float | None = None,
 ) -> Trajectory: ...
+def law_names() -> list[str]: ...
 def set_memory_limit(bytes: int | None) -> None: ...
 def memory_limit() -> int: ...
 def _panic(message: str) -> None: ...
@@ -196,7 +199,19 @@ def _panic(message: str) -> None: ...
 _ControlName = Literal["analytic", "residual", "direct"]
 _CollisionName = Literal["terminate", "end", "penalize"]
 _AutoresetName = Literal["same-step", "disabled"]
-_FilterName = Literal["reciprocal", "worst-case"]
+# The names of the laws and the filter kinds are the core's registries (`law_names()`,
+# `EnvConfig.fields()` choices), not restated here.
+_FilterName = str
+_LawName = str
+
+class FieldDoc(NamedTuple):
+    name: str
+    default: Any
+    unit: str
+    doc: str
+    group: str
+    choices: list[str] | None
+    type: str
 
 @final
 class EnvConfig:
@@ -207,7 +222,7 @@ class EnvConfig:
         n_pursuers: int | None = None,
         control: _ControlName | list[_ControlName] | None = None,
         params: GuidanceParams | dict[str, Any] | None = None,
-        law: Literal["sliding-mode", "circular-formation"] | None = None,
+        law: _LawName | None = None,
         residual_scale: float | None = None,
         residual_base: Literal["saturated", "demand"] | None = None,
         decision_dt: float | None = None,
@@ -222,7 +237,7 @@ class EnvConfig:
         proximity_weight: float | None = None,
         proximity_radius: float | None = None,
         on_collision: _CollisionName | None = None,
-        safety_filter: _FilterName | Literal["none"] | None = None,
+        safety_filter: _FilterName | None = None,
         filter_range: float | None = None,
         filter_margin: float | None = None,
         filter_gain: float | None = None,
@@ -244,7 +259,7 @@ class EnvConfig:
         base: EnvConfig | None, caller: str, changes: dict[str, Any] | None
     ) -> EnvConfig: ...
     @staticmethod
-    def fields() -> list[tuple[str, Any, str, str]]: ...
+    def fields() -> list[FieldDoc]: ...
     def to_dict(self) -> dict[str, Any]: ...
     @staticmethod
     def from_dict(data: dict[str, Any]) -> EnvConfig: ...
@@ -266,7 +281,7 @@ class EnvConfig:
     @property
     def params(self) -> GuidanceParams | None: ...
     @property
-    def law(self) -> Literal["sliding-mode", "circular-formation"]: ...
+    def law(self) -> _LawName: ...
     @property
     def residual_scale(self) -> float: ...
     @property

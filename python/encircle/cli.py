@@ -228,7 +228,7 @@ def _add_perturbation_options(parser: argparse.ArgumentParser) -> None:
     (`evaluation.PERTURBATION_FIELDS`),
     with the units, meanings and defaults of the schema."""
     fields = {
-        name: (default, unit, doc) for name, default, unit, doc in encircle.EnvConfig.fields()
+        name: (default, unit, doc) for name, default, unit, doc, *_ in encircle.EnvConfig.fields()
     }
     for name in PERTURBATION_FIELDS:
         default, unit, doc = fields[name]

@@ -44,7 +44,7 @@ def env_config(caller: str, config: EnvConfig | None, changes: dict[str, Any]) -
 def fields_table() -> str:
     """The schema as a markdown table (keyword, default, unit, meaning), for the docs."""
     rows = ["| keyword | default | unit | meaning |", "|---|---|---|---|"]
-    for name, default, unit, doc in EnvConfig.fields():
+    for name, default, unit, doc, *_ in EnvConfig.fields():
         shown = getattr(default, "name", default) if name == "scenario" else default
         rows.append(f"| `{name}` | `{shown!r}` | {unit or '-'} | {doc} |")
     return "\n".join(rows)
@@ -54,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser, *, exclude: tuple[str, ...] =
     """Adds one ``--keyword`` option per scalar :class:`EnvConfig` keyword (``--n-pursuers``,
     ``--collision-penalty``, ...), each defaulting to None (the schema's default, shown in
     its help)."""
-    for name, default, unit, doc in EnvConfig.fields():
+    for name, default, unit, doc, *_ in EnvConfig.fields():
         if name in _OBJECTS or name in exclude:
             continue
         kind = _OPTIONAL_TYPES.get(name) or (str if name == "scenario" else type(default))

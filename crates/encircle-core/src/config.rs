@@ -260,167 +260,403 @@ pub struct EnvConfig {
     pub actuator_tau: f64,
 }
 
-/// Every field of [`EnvConfig`] with its unit and meaning, in declaration order, for
-/// generated documentation. The defaults come from [`EnvConfig::default`].
-pub const FIELDS: [(&str, &str, &str); 34] = [
-    (
+/// What part of an episode a field sets: the group of each [`FIELDS`] entry, so that a front
+/// (evaluation, the CLI, `Scenario.run`) can take a whole group without listing its names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Group {
+    /// The scenario and what overrides it: `scenario`, `n_pursuers`, `dt`.
+    Scenario,
+    /// The analytic law and its parameters.
+    Law,
+    /// The control mode and the residual action.
+    Control,
+    /// Timing, collisions, enclosing and the metrics kept.
+    Episode,
+    /// What each observation holds beyond the fixed entries.
+    Observation,
+    /// The reward's terms.
+    Reward,
+    /// The safety filter, which wraps any controller.
+    Filter,
+    /// The world an episode runs in, applied to any controller: the target's motion (and
+    /// whether the law knows it), obstacles, the schedule of pursuers joining and leaving.
+    World,
+    /// Sensing and actuator perturbations, which a recorded run (`Scenario.run`) takes too.
+    Perturbation,
+}
+
+impl Group {
+    /// The groups' names, in the order of the variants: the vocabulary of
+    /// `EnvConfig.fields()`.
+    pub const NAMES: [&'static str; 9] = [
         "scenario",
-        "",
-        "where episodes start: a built-in name, a TOML path or a Scenario",
-    ),
-    (
-        "n_pursuers",
-        "",
-        "number of pursuers n; None = the scenario's",
-    ),
-    (
-        "control",
-        "",
-        "\"residual\" (law + action), \"direct\" or \"analytic\" (actions ignored), or a list with one per pursuer",
-    ),
-    (
-        "params",
-        "",
-        "GuidanceParams of the law; None = the scenario's",
-    ),
-    (
         "law",
-        "",
-        "the guidance law: \"sliding-mode\" (the paper's) or \"circular-formation\"",
-    ),
-    (
-        "residual_scale",
-        "m/s^2",
-        "a residual action of 1 adds this much acceleration",
-    ),
-    (
-        "residual_base",
-        "",
-        "a residual is added to the law's \"saturated\" command or to its \"demand\"",
-    ),
-    (
-        "decision_dt",
-        "s",
-        "interval between learned decisions, a whole multiple of dt",
-    ),
-    ("dt", "s", "physics step; None = the scenario's"),
-    (
-        "max_time",
-        "s",
-        "episode length before truncation, a whole multiple of decision_dt",
-    ),
-    (
-        "collision_radius",
-        "m",
-        "pairs closer than this collide (closest approach inside a step)",
-    ),
-    (
-        "enclose_tolerance",
-        "m",
-        "|e_i| below this counts as enclosed",
-    ),
-    (
-        "neighbours",
-        "",
-        "nearest pursuers listed in each observation (at most 16)",
-    ),
-    ("range_weight", "", "weight of the range reward term"),
-    ("collision_penalty", "", "penalty of a collision"),
-    (
-        "effort_weight",
-        "",
-        "weight of the effort term, mean (a / a_max)^2",
-    ),
-    (
-        "proximity_weight",
-        "",
-        "weight of the near-miss term max(0, 1 - d / proximity_radius)^2",
-    ),
-    (
-        "proximity_radius",
-        "m",
-        "distance below which the near-miss term grows",
-    ),
-    (
-        "on_collision",
-        "",
-        "\"terminate\" the colliding pursuers, \"end\" the episode, or \"penalize\" only",
-    ),
-    (
-        "safety_filter",
-        "",
-        "safety filter after the control mode: None/\"none\" (off), \"reciprocal\" or \"worst-case\"",
-    ),
-    (
-        "filter_range",
-        "m",
-        "the safety filter ignores neighbours farther than this; None = the law's r_s",
-    ),
-    (
-        "filter_margin",
-        "m",
-        "distance the safety filter's escape must keep; None = collision_radius",
-    ),
-    (
-        "filter_gain",
-        "1/s",
-        "gain gamma of the safety filter's condition h' >= -gamma h",
-    ),
-    (
-        "metrics",
-        "",
-        "\"full\" (every episode metric) or \"light\" (collisions and separation only; no summary)",
-    ),
-    (
-        "target_motion",
-        "",
-        "how the target moves: None = the scenario's, or a table {kind = \"constant-velocity\", speed, heading [rad]} | {kind = \"waypoints\", speed, points [m], cyclic} | {kind = \"evasive\", speed, turn_rate [rad/s]}; speed in units of the pursuers' v",
-    ),
-    (
-        "target_feedforward",
-        "",
-        "the law knows the target's velocity (feed-forward, a departure from the paper; docs/moving-target.md)",
-    ),
-    (
-        "observe_target_velocity",
-        "",
-        "observations end with the target's velocity in the pursuer's frame / v (2 entries)",
-    ),
-    (
-        "obstacles",
-        "",
-        "moving discs: {count, radius [m], speed [v], motion = \"line\" | \"circle\"} drawn at each reset, or {list = [{radius, x, y, vx, vy} | {radius, cx, cy, orbit_radius, angular_speed, phase}]}; None = the scenario's",
-    ),
-    (
-        "schedule",
-        "s",
-        "pursuers joining and leaving: a list of {time, join = k | leave = k | leave = [indices]}; None = the scenario's",
-    ),
-    (
-        "sensing_range_std",
-        "m",
-        "std of the Gaussian noise on each sensed range (neighbours, target); 0 = exact",
-    ),
-    (
-        "sensing_bearing_std",
-        "rad",
-        "std of the Gaussian noise on each sensed bearing (neighbours, target); 0 = exact",
-    ),
-    (
-        "sensing_dropout",
-        "",
-        "probability that one measurement (a neighbour, the target) is lost in a physics step",
-    ),
-    (
-        "sensing_delay",
-        "steps",
-        "age of the neighbour and target measurements in physics steps; own state is current",
-    ),
-    (
-        "actuator_tau",
-        "s",
-        "time constant of the first-order lag on the lateral acceleration; 0 = instantaneous",
-    ),
+        "control",
+        "episode",
+        "observation",
+        "reward",
+        "filter",
+        "world",
+        "perturbation",
+    ];
+
+    /// The group's name.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
+/// The type of a field's plain value, what a command line passes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ValueKind {
+    /// A whole number.
+    Int,
+    /// A real number.
+    Float,
+    /// `true` or `false`.
+    Bool,
+    /// A name (or, for `scenario`, a path or an engine object).
+    Str,
+    /// A table or a list (an engine object for `params`); no single plain value.
+    Object,
+}
+
+impl ValueKind {
+    /// The type's name as Python spells it, `"object"` for tables and lists.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Int => "int",
+            Self::Float => "float",
+            Self::Bool => "bool",
+            Self::Str => "str",
+            Self::Object => "object",
+        }
+    }
+}
+
+/// The names a field accepts, taken from the choice enum that states them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Choices {
+    /// Any value of the field's type.
+    Any,
+    /// One of these names.
+    Names(&'static [&'static str]),
+    /// `"none"` (off, stored as `None`) or one of these names.
+    NoneOr(&'static [&'static str]),
+}
+
+impl Choices {
+    /// Every accepted name, or `None` when the field takes any value of its type.
+    pub fn names(self) -> Option<Vec<&'static str>> {
+        match self {
+            Self::Any => None,
+            Self::Names(names) => Some(names.to_vec()),
+            Self::NoneOr(names) => Some([&["none"][..], names].concat()),
+        }
+    }
+}
+
+/// One field of [`EnvConfig`] as `EnvConfig.fields()` describes it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Field {
+    /// The public keyword.
+    pub name: &'static str,
+    /// Its SI unit, empty when it has none.
+    pub unit: &'static str,
+    /// What part of an episode it sets.
+    pub group: Group,
+    /// The type of its plain value.
+    pub kind: ValueKind,
+    /// The names it accepts, if it takes names.
+    pub choices: Choices,
+    /// Its meaning, one line.
+    pub doc: &'static str,
+}
+
+/// The names of the fields of `group`, in declaration order.
+pub fn group_fields(group: Group) -> impl Iterator<Item = &'static str> {
+    FIELDS
+        .iter()
+        .filter(move |f| f.group == group)
+        .map(|f| f.name)
+}
+
+/// Every field of [`EnvConfig`] with its unit, group, value type, choices and meaning, in
+/// declaration order, for generated documentation and the Python side. The defaults come
+/// from [`EnvConfig::default`].
+pub const FIELDS: [Field; 34] = [
+    Field {
+        name: "scenario",
+        unit: "",
+        group: Group::Scenario,
+        kind: ValueKind::Str,
+        choices: Choices::Any,
+        doc: "where episodes start: a built-in name, a TOML path or a Scenario",
+    },
+    Field {
+        name: "n_pursuers",
+        unit: "",
+        group: Group::Scenario,
+        kind: ValueKind::Int,
+        choices: Choices::Any,
+        doc: "number of pursuers n; None = the scenario's",
+    },
+    Field {
+        name: "control",
+        unit: "",
+        group: Group::Control,
+        kind: ValueKind::Object,
+        choices: Choices::Names(&ControlMode::NAMES),
+        doc: "\"residual\" (law + action), \"direct\" or \"analytic\" (actions ignored), or a list with one per pursuer",
+    },
+    Field {
+        name: "params",
+        unit: "",
+        group: Group::Law,
+        kind: ValueKind::Object,
+        choices: Choices::Any,
+        doc: "GuidanceParams of the law; None = the scenario's",
+    },
+    Field {
+        name: "law",
+        unit: "",
+        group: Group::Law,
+        kind: ValueKind::Str,
+        choices: Choices::Names(&LawKind::NAMES),
+        doc: "the analytic law: \"sliding-mode\" (the paper's), \"no-avoidance\" (its repulsion off), \"remedied\" (the remedies of GuidanceParams.remedied() on) or \"circular-formation\"",
+    },
+    Field {
+        name: "residual_scale",
+        unit: "m/s^2",
+        group: Group::Control,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "a residual action of 1 adds this much acceleration",
+    },
+    Field {
+        name: "residual_base",
+        unit: "",
+        group: Group::Control,
+        kind: ValueKind::Str,
+        choices: Choices::Names(&ResidualBase::NAMES),
+        doc: "a residual is added to the law's \"saturated\" command or to its \"demand\"",
+    },
+    Field {
+        name: "decision_dt",
+        unit: "s",
+        group: Group::Episode,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "interval between learned decisions, a whole multiple of dt",
+    },
+    Field {
+        name: "dt",
+        unit: "s",
+        group: Group::Scenario,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "physics step; None = the scenario's",
+    },
+    Field {
+        name: "max_time",
+        unit: "s",
+        group: Group::Episode,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "episode length before truncation, a whole multiple of decision_dt",
+    },
+    Field {
+        name: "collision_radius",
+        unit: "m",
+        group: Group::Episode,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "pairs closer than this collide (closest approach inside a step)",
+    },
+    Field {
+        name: "enclose_tolerance",
+        unit: "m",
+        group: Group::Episode,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "|e_i| below this counts as enclosed",
+    },
+    Field {
+        name: "neighbours",
+        unit: "",
+        group: Group::Observation,
+        kind: ValueKind::Int,
+        choices: Choices::Any,
+        doc: "nearest pursuers listed in each observation (at most 16)",
+    },
+    Field {
+        name: "range_weight",
+        unit: "",
+        group: Group::Reward,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "weight of the range reward term",
+    },
+    Field {
+        name: "collision_penalty",
+        unit: "",
+        group: Group::Reward,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "penalty of a collision",
+    },
+    Field {
+        name: "effort_weight",
+        unit: "",
+        group: Group::Reward,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "weight of the effort term, mean (a / a_max)^2",
+    },
+    Field {
+        name: "proximity_weight",
+        unit: "",
+        group: Group::Reward,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "weight of the near-miss term max(0, 1 - d / proximity_radius)^2",
+    },
+    Field {
+        name: "proximity_radius",
+        unit: "m",
+        group: Group::Reward,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "distance below which the near-miss term grows",
+    },
+    Field {
+        name: "on_collision",
+        unit: "",
+        group: Group::Episode,
+        kind: ValueKind::Str,
+        choices: Choices::Names(&CollisionPolicy::NAMES),
+        doc: "\"terminate\" the colliding pursuers, \"end\" the episode, or \"penalize\" only",
+    },
+    Field {
+        name: "safety_filter",
+        unit: "",
+        group: Group::Filter,
+        kind: ValueKind::Str,
+        choices: Choices::NoneOr(&FilterKind::NAMES),
+        doc: "safety filter after the control mode: None/\"none\" (off), \"reciprocal\" or \"worst-case\"",
+    },
+    Field {
+        name: "filter_range",
+        unit: "m",
+        group: Group::Filter,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "the safety filter ignores neighbours farther than this; None = the law's r_s",
+    },
+    Field {
+        name: "filter_margin",
+        unit: "m",
+        group: Group::Filter,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "distance the safety filter's escape must keep; None = collision_radius",
+    },
+    Field {
+        name: "filter_gain",
+        unit: "1/s",
+        group: Group::Filter,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "gain gamma of the safety filter's condition h' >= -gamma h",
+    },
+    Field {
+        name: "metrics",
+        unit: "",
+        group: Group::Episode,
+        kind: ValueKind::Str,
+        choices: Choices::Names(&MetricsMode::NAMES),
+        doc: "\"full\" (every episode metric) or \"light\" (collisions and separation only; no summary)",
+    },
+    Field {
+        name: "target_motion",
+        unit: "",
+        group: Group::World,
+        kind: ValueKind::Object,
+        choices: Choices::Any,
+        doc: "how the target moves: None = the scenario's, or a table {kind = \"constant-velocity\", speed, heading [rad]} | {kind = \"waypoints\", speed, points [m], cyclic} | {kind = \"evasive\", speed, turn_rate [rad/s]}; speed in units of the pursuers' v",
+    },
+    Field {
+        name: "target_feedforward",
+        unit: "",
+        group: Group::World,
+        kind: ValueKind::Bool,
+        choices: Choices::Any,
+        doc: "the law knows the target's velocity (feed-forward, a departure from the paper; docs/moving-target.md)",
+    },
+    Field {
+        name: "observe_target_velocity",
+        unit: "",
+        group: Group::Observation,
+        kind: ValueKind::Bool,
+        choices: Choices::Any,
+        doc: "observations end with the target's velocity in the pursuer's frame / v (2 entries)",
+    },
+    Field {
+        name: "obstacles",
+        unit: "",
+        group: Group::World,
+        kind: ValueKind::Object,
+        choices: Choices::Any,
+        doc: "moving discs: {count, radius [m], speed [v], motion = \"line\" | \"circle\"} drawn at each reset, or {list = [{radius, x, y, vx, vy} | {radius, cx, cy, orbit_radius, angular_speed, phase}]}; None = the scenario's",
+    },
+    Field {
+        name: "schedule",
+        unit: "s",
+        group: Group::World,
+        kind: ValueKind::Object,
+        choices: Choices::Any,
+        doc: "pursuers joining and leaving: a list of {time, join = k | leave = k | leave = [indices]}; None = the scenario's",
+    },
+    Field {
+        name: "sensing_range_std",
+        unit: "m",
+        group: Group::Perturbation,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "std of the Gaussian noise on each sensed range (neighbours, target); 0 = exact",
+    },
+    Field {
+        name: "sensing_bearing_std",
+        unit: "rad",
+        group: Group::Perturbation,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "std of the Gaussian noise on each sensed bearing (neighbours, target); 0 = exact",
+    },
+    Field {
+        name: "sensing_dropout",
+        unit: "",
+        group: Group::Perturbation,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "probability that one measurement (a neighbour, the target) is lost in a physics step",
+    },
+    Field {
+        name: "sensing_delay",
+        unit: "steps",
+        group: Group::Perturbation,
+        kind: ValueKind::Int,
+        choices: Choices::Any,
+        doc: "age of the neighbour and target measurements in physics steps; own state is current",
+    },
+    Field {
+        name: "actuator_tau",
+        unit: "s",
+        group: Group::Perturbation,
+        kind: ValueKind::Float,
+        choices: Choices::Any,
+        doc: "time constant of the first-order lag on the lateral acceleration; 0 = instantaneous",
+    },
 ];
 
 impl Default for EnvConfig {
@@ -519,6 +755,7 @@ impl EnvConfig {
             scenario = scenario.with_target_motion("target_motion", motion.clone())?;
         }
         check_feedforward(self.target_feedforward, self.law)?;
+        scenario.params = self.law.params(scenario.params)?;
         if let Some(obstacles) = &self.obstacles {
             obstacles.validate()?;
             scenario.obstacles = Some(obstacles.clone());
@@ -660,14 +897,14 @@ fn whole_steps(name: &str, interval: f64, step_name: &str, step: f64) -> Result<
 }
 
 /// `Ok` unless the target feed-forward is asked of a law that has none (only the sliding-mode
-/// law has one).
+/// law, with or without its avoidance and remedies, has one).
 pub fn check_feedforward(feedforward: bool, law: LawKind) -> Result<()> {
-    if feedforward && law != LawKind::SlidingMode {
+    if feedforward && !law.is_sliding_mode() {
         return Err(EncircleError::invalid(
             "target_feedforward",
             "true",
             &format!(
-                "is only defined for law \"sliding-mode\", not \"{}\"",
+                "is only defined for the sliding-mode laws, not \"{}\"",
                 law.name()
             ),
         ));
@@ -686,7 +923,10 @@ pub fn parse_safety_filter(name: &str) -> Result<Option<FilterKind>> {
         .map_err(|_| EncircleError::UnknownOption {
             what: "safety_filter".into(),
             value: name.into(),
-            allowed: format!("none, {}", FilterKind::NAMES.join(", ")),
+            allowed: Choices::NoneOr(&FilterKind::NAMES)
+                .names()
+                .unwrap_or_default()
+                .join(", "),
         })
 }
 
@@ -797,11 +1037,83 @@ mod tests {
         .to_toml()
         .unwrap();
         let table: toml::Table = toml::from_str(&text).unwrap();
-        let mut names: Vec<_> = FIELDS.iter().map(|f| f.0).collect();
+        let mut names: Vec<_> = FIELDS.iter().map(|f| f.name).collect();
         let mut keys: Vec<_> = table.keys().map(String::as_str).collect();
         names.sort_unstable();
         keys.sort_unstable();
         assert_eq!(names, keys);
+    }
+
+    #[test]
+    fn every_law_name_resolves_and_the_remedied_law_is_its_preset() {
+        for name in LawKind::NAMES {
+            let law = LawKind::parse(name).unwrap();
+            assert_eq!(law.name(), name);
+            EnvConfig {
+                law,
+                ..Default::default()
+            }
+            .resolve()
+            .unwrap();
+        }
+        let resolved = |law, params| {
+            EnvConfig {
+                law,
+                params,
+                ..Default::default()
+            }
+            .resolve()
+            .unwrap()
+            .scenario
+            .params
+        };
+        let remedied = resolved(LawKind::Remedied, None);
+        assert_eq!(remedied, GuidanceParams::remedied());
+        assert_eq!(
+            resolved(LawKind::Remedied, Some(remedied)),
+            resolved(LawKind::SlidingMode, Some(GuidanceParams::remedied()))
+        );
+        // Other parameters compose; a remedy set to another value is refused.
+        let k5 = GuidanceParams {
+            k: 5.0,
+            ..Default::default()
+        };
+        assert_eq!(resolved(LawKind::Remedied, Some(k5)).k, 5.0);
+        assert!(!resolved(LawKind::NoAvoidance, None).avoidance);
+        let err = EnvConfig {
+            law: LawKind::Remedied,
+            params: Some(GuidanceParams {
+                rotation_guard: 0.2,
+                ..Default::default()
+            }),
+            ..Default::default()
+        }
+        .resolve()
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("`rotation_guard`"), "{err}");
+    }
+
+    #[test]
+    fn the_groups_partition_the_fields() {
+        let perturbations: Vec<_> = group_fields(Group::Perturbation).collect();
+        assert_eq!(
+            perturbations,
+            [
+                "sensing_range_std",
+                "sensing_bearing_std",
+                "sensing_dropout",
+                "sensing_delay",
+                "actuator_tau"
+            ]
+        );
+        let total: usize = (0..Group::NAMES.len())
+            .map(|i| FIELDS.iter().filter(|f| f.group as usize == i).count())
+            .sum();
+        assert_eq!(total, FIELDS.len());
+        let filter = FIELDS.iter().find(|f| f.name == "safety_filter").unwrap();
+        let names = filter.choices.names().unwrap();
+        assert_eq!((names[0], &names[1..]), ("none", &FilterKind::NAMES[..]));
     }
 
     #[test]

@@ -423,14 +423,21 @@ pub fn law_for(params: GuidanceParams) -> Result<Box<dyn GuidanceLaw>> {
     })
 }
 
-/// Which guidance law drives the pursuers of an environment.
+/// Which guidance law drives the pursuers of an environment: the registry of the analytic
+/// controllers, whose names ([`LawKind::NAMES`]) are the one list every front uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LawKind {
-    /// The paper's law, or its no-avoidance variant when `params.avoidance` is false
-    /// ([`law_for`]); the default.
+    /// The paper's law on the parameters as given, or its no-avoidance variant when
+    /// `params.avoidance` is false ([`law_for`]); the default.
     #[default]
     SlidingMode,
+    /// The paper's law without the repulsion: the parameters with `avoidance` false.
+    NoAvoidance,
+    /// The paper's law with the remedies of [`GuidanceParams::remedied`] switched on: the
+    /// parameters with its `rotation_guard` and `repulsion_bound` (see
+    /// [`LawKind::params`] for how they compose with given ones).
+    Remedied,
     /// The circular-formation law of Sepulchre, Paley & Leonard with its default gains
     /// ([`crate::formation::CircularFormationLaw`]), a second baseline.
     CircularFormation,
@@ -438,14 +445,25 @@ pub enum LawKind {
 
 impl LawKind {
     /// Accepted names, in the order of the variants.
-    pub const NAMES: [&'static str; 2] = ["sliding-mode", "circular-formation"];
+    pub const NAMES: [&'static str; 4] = [
+        "sliding-mode",
+        "no-avoidance",
+        "remedied",
+        "circular-formation",
+    ];
+    /// Every law, in the order of [`LawKind::NAMES`].
+    const ALL: [Self; 4] = [
+        Self::SlidingMode,
+        Self::NoAvoidance,
+        Self::Remedied,
+        Self::CircularFormation,
+    ];
 
-    /// Parses `"sliding-mode"` or `"circular-formation"`.
+    /// Parses one of [`LawKind::NAMES`].
     pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "sliding-mode" => Ok(Self::SlidingMode),
-            "circular-formation" => Ok(Self::CircularFormation),
-            _ => Err(EncircleError::UnknownOption {
+        match Self::NAMES.iter().position(|n| *n == name) {
+            Some(i) => Ok(Self::ALL[i]),
+            None => Err(EncircleError::UnknownOption {
                 what: "law".into(),
                 value: name.into(),
                 allowed: Self::NAMES.join(", "),
@@ -458,14 +476,69 @@ impl LawKind {
         Self::NAMES[self as usize]
     }
 
-    /// The law of this kind with parameters `params`.
-    pub fn build(self, params: GuidanceParams) -> Result<Box<dyn GuidanceLaw>> {
+    /// Whether the law is the paper's sliding-mode law (with or without its avoidance and
+    /// remedies), which alone has a target feed-forward.
+    pub fn is_sliding_mode(self) -> bool {
+        self != Self::CircularFormation
+    }
+
+    /// The parameters this law runs on, given the resolved ones (`params`, else the
+    /// scenario's): unchanged for `sliding-mode` and `circular-formation`, `avoidance` false
+    /// for `no-avoidance`, and for `remedied` the remedies of [`GuidanceParams::remedied`]
+    /// switched on. A given `rotation_guard` or `repulsion_bound` must then be 0 (off) or
+    /// the preset's value: any other would be silently replaced, so it is refused.
+    /// Idempotent, so `law = "remedied"` equals `law = "sliding-mode"` with
+    /// `params = GuidanceParams::remedied()` bit for bit.
+    pub fn params(self, params: GuidanceParams) -> Result<GuidanceParams> {
         match self {
-            Self::SlidingMode => law_for(params),
+            Self::SlidingMode | Self::CircularFormation => Ok(params),
+            Self::NoAvoidance => Ok(GuidanceParams {
+                avoidance: false,
+                ..params
+            }),
+            Self::Remedied => {
+                let preset = GuidanceParams::remedied();
+                for (name, given, wanted) in [
+                    (
+                        "rotation_guard",
+                        params.rotation_guard,
+                        preset.rotation_guard,
+                    ),
+                    (
+                        "repulsion_bound",
+                        params.repulsion_bound,
+                        preset.repulsion_bound,
+                    ),
+                ] {
+                    if given != 0.0 && given != wanted {
+                        return Err(EncircleError::invalid(
+                            name,
+                            given,
+                            &format!(
+                                "must be 0 or {wanted} under law \"remedied\", which sets it; \
+                                 use law \"sliding-mode\" for another value"
+                            ),
+                        ));
+                    }
+                }
+                Ok(GuidanceParams {
+                    rotation_guard: preset.rotation_guard,
+                    repulsion_bound: preset.repulsion_bound,
+                    ..params
+                })
+            }
+        }
+    }
+
+    /// The law of this kind with parameters `params` (passed through [`LawKind::params`]).
+    pub fn build(self, params: GuidanceParams) -> Result<Box<dyn GuidanceLaw>> {
+        let params = self.params(params)?;
+        match self {
             Self::CircularFormation => Ok(Box::new(crate::formation::CircularFormationLaw::new(
                 params,
                 crate::formation::FormationParams::default(),
             )?)),
+            _ => law_for(params),
         }
     }
 }

@@ -4,13 +4,16 @@
 //! engine types, and every value is checked by the core's [`EnvConfig::resolve`]. The defaults
 //! are the core's; `None` for any keyword means "the default".
 
-use encircle_core::config::{parse_safety_filter, CollisionPolicy, EnvConfig, MetricsMode, FIELDS};
+use encircle_core::config::{
+    group_fields, parse_safety_filter, CollisionPolicy, EnvConfig, Group, MetricsMode, FIELDS,
+};
 use encircle_core::control::{ControlMode, ResidualBase};
 use encircle_core::guidance::{GuidanceParams, LawKind};
 use encircle_core::scenario::Scenario;
 use encircle_core::EncircleError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyList, PyType};
 use pythonize::{depythonize, pythonize, Depythonizer};
 
 use crate::convert::repr_of;
@@ -22,9 +25,6 @@ use crate::scenario::PyScenario;
 /// its default is listed by `EnvConfig.fields()`; `None` for a keyword means its default.
 /// Immutable: `replace(**changes)` returns a modified copy. Equal configurations compare
 /// equal; `to_dict`/`from_dict`, `to_toml`/`from_toml` and pickling round-trip exactly.
-/// One row of `EnvConfig.fields()`: name, default, unit, meaning.
-type FieldDoc = (String, Py<PyAny>, String, String);
-
 #[pyclass(name = "EnvConfig", module = "encircle._native", frozen, eq)]
 #[derive(Clone, PartialEq)]
 pub struct PyEnvConfig(pub EnvConfig);
@@ -100,8 +100,8 @@ fn check_name<T>(
 }
 
 /// The keywords of a recorded run's perturbations (sensing and actuator, see
-/// [`encircle_core::sensing`]): `changes` may hold only [`PERTURBATION_FIELDS`], applied to
-/// the defaults and checked; `caller` is named in errors.
+/// [`encircle_core::sensing`]): `changes` may hold only the fields of
+/// [`Group::Perturbation`], applied to the defaults and checked; `caller` is named in errors.
 pub fn perturbations(
     py: Python<'_>,
     caller: &str,
@@ -110,11 +110,13 @@ pub fn perturbations(
     if let Some(changes) = changes {
         for key in changes.keys() {
             let name: String = key.extract()?;
-            if !PERTURBATION_FIELDS.contains(&name.as_str()) {
+            if !group_fields(Group::Perturbation).any(|f| f == name) {
                 return Err(PyEncircleError(EncircleError::UnknownField {
                     owner: format!("{caller}()"),
                     name,
-                    allowed: PERTURBATION_FIELDS.join(", "),
+                    allowed: group_fields(Group::Perturbation)
+                        .collect::<Vec<_>>()
+                        .join(", "),
                 })
                 .into());
             }
@@ -122,15 +124,6 @@ pub fn perturbations(
     }
     build(py, caller, &EnvConfig::default(), changes)
 }
-
-/// The `EnvConfig` keywords a recorded run accepts besides its own.
-pub const PERTURBATION_FIELDS: [&str; 5] = [
-    "sensing_range_std",
-    "sensing_bearing_std",
-    "sensing_dropout",
-    "sensing_delay",
-    "actuator_tau",
-];
 
 /// `base` with the keywords of `changes` applied and the result validated; `caller` is the
 /// public function the keywords were given to, named in errors.
@@ -148,11 +141,11 @@ pub fn build(
     let (mut scenario, mut params, mut control) = (None, None, None);
     for (key, value) in changes.iter() {
         let name: String = key.extract()?;
-        if !FIELDS.iter().any(|f| f.0 == name) {
+        if !FIELDS.iter().any(|f| f.name == name) {
             return Err(PyEncircleError(EncircleError::UnknownField {
                 owner: format!("{caller}()"),
                 name,
-                allowed: FIELDS.map(|f| f.0).join(", "),
+                allowed: FIELDS.map(|f| f.name).join(", "),
             })
             .into());
         }
@@ -262,18 +255,26 @@ impl PyEnvConfig {
         Ok(Self(build(py, caller, &base, changes)?))
     }
 
-    /// Every keyword: (name, default, unit, meaning), in schema order.
+    /// Every keyword, in schema order, as a `FieldDoc` named tuple: `name`, `default`,
+    /// `unit` (SI, "" for none), `doc` (its meaning), `group` (one of "scenario", "law",
+    /// "control", "episode", "observation", "reward", "filter", "world", "perturbation"),
+    /// `choices` (the names it accepts, or None) and `type` ("int", "float", "bool", "str",
+    /// or "object" for a table or list).
     #[staticmethod]
-    fn fields(py: Python<'_>) -> PyResult<Vec<FieldDoc>> {
+    fn fields(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyAny>>> {
         let defaults = Self(EnvConfig::default());
+        let field_doc = field_doc_type(py)?;
         FIELDS
             .iter()
-            .map(|&(name, unit, doc)| {
-                Ok((
-                    name.into(),
-                    defaults.get(py, name)?,
-                    unit.into(),
-                    doc.into(),
+            .map(|f| {
+                field_doc.call1((
+                    f.name,
+                    defaults.get(py, f.name)?,
+                    f.unit,
+                    f.doc,
+                    f.group.name(),
+                    f.choices.names(),
+                    f.kind.name(),
                 ))
             })
             .collect()
@@ -336,7 +337,7 @@ impl PyEnvConfig {
     fn params(&self) -> Option<PyGuidanceParams> {
         self.0.params.map(PyGuidanceParams)
     }
-    /// "sliding-mode" or "circular-formation".
+    /// The analytic law's name, one of `law_names()`.
     #[getter]
     fn law(&self) -> &'static str {
         self.0.law.name()
@@ -405,7 +406,7 @@ impl PyEnvConfig {
     fn on_collision(&self) -> &'static str {
         self.0.on_collision.name()
     }
-    /// None (off), "reciprocal" or "worst-case".
+    /// None (off) or the filter kind's name (`EnvConfig.fields()` lists them).
     #[getter]
     fn safety_filter(&self) -> Option<&'static str> {
         self.0.safety_filter.map(|k| k.name())
@@ -495,7 +496,7 @@ impl PyEnvConfig {
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
         let defaults = Self(EnvConfig::default());
         let mut parts = Vec::new();
-        for (name, _, _) in FIELDS {
+        for name in FIELDS.map(|f| f.name) {
             let value = self.get(py, name)?;
             if !value.bind(py).eq(defaults.get(py, name)?)? {
                 parts.push(format!("{name}={}", repr_of(value.bind(py))));
@@ -503,6 +504,28 @@ impl PyEnvConfig {
         }
         Ok(format!("EnvConfig({})", parts.join(", ")))
     }
+}
+
+/// The names of a `FieldDoc`, the row type of `EnvConfig.fields()`.
+const FIELD_DOC: [&str; 7] = ["name", "default", "unit", "doc", "group", "choices", "type"];
+
+/// `encircle._native.FieldDoc`, a named tuple made once.
+pub fn field_doc_type(py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
+    static TYPE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+    TYPE.get_or_try_init(py, || {
+        let made = py
+            .import("collections")?
+            .getattr("namedtuple")?
+            .call1(("FieldDoc", FIELD_DOC))?
+            .cast_into::<PyType>()?;
+        made.setattr("__module__", "encircle._native")?;
+        made.setattr(
+            "__doc__",
+            "One keyword of EnvConfig: name, default, unit, doc, group, choices, type.",
+        )?;
+        Ok(made.unbind())
+    })
+    .map(|t| t.bind(py))
 }
 
 impl PyEnvConfig {

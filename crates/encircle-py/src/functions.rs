@@ -1,7 +1,7 @@
 //! Module-level functions: the law and Algorithm 1 on one configuration, and a recorded run.
 
 use encircle_core::batch::{BatchConfig, BatchSim};
-use encircle_core::guidance::GuidanceParams;
+use encircle_core::guidance::{GuidanceParams, LawKind};
 use encircle_core::kinematics::{PursuerState, TargetState};
 use encircle_core::limits;
 use encircle_core::trajectory::{simulate_with, SimOptions};
@@ -24,6 +24,13 @@ fn evaluated(
     sim.reset_env(0, states, target)?;
     sim.evaluate();
     Ok(sim)
+}
+
+/// The names of the analytic laws (controllers) in the core's registry, each a valid
+/// `EnvConfig(law=...)`, the paper's law first (`EnvConfig.fields()` says what each is).
+#[pyfunction]
+pub fn law_names() -> Vec<&'static str> {
+    LawKind::NAMES.to_vec()
 }
 
 /// The saturated lateral acceleration [m/s^2] the law commands for each pursuer.

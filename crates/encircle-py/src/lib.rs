@@ -20,7 +20,8 @@ mod _native {
     use crate::env::PyEnvBatch;
     #[pymodule_export]
     use crate::functions::{
-        _panic, guidance_accel, memory_limit, nearest_colliding, set_memory_limit, simulate,
+        _panic, guidance_accel, law_names, memory_limit, nearest_colliding, set_memory_limit,
+        simulate,
     };
     #[pymodule_export]
     use crate::params::PyGuidanceParams;
@@ -33,6 +34,7 @@ mod _native {
 
     #[pymodule_init]
     fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
+        m.add("FieldDoc", crate::config::field_doc_type(m.py())?)?;
         m.add("__version__", env!("CARGO_PKG_VERSION"))
     }
 }
