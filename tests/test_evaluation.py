@@ -8,9 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from encircle import cli
+from encircle import EnvConfig, GuidanceParams, cli, law_names
 from encircle.exceptions import UnknownOptionError
 from encircle.learning import evaluation
+from encircle.learning.sweep import Sweep
 
 
 def test_wilson_interval_against_hand_values():
@@ -62,6 +63,38 @@ def test_report_fields():
 def test_unknown_controller():
     with pytest.raises(UnknownOptionError, match="unknown controller `pid`"):
         evaluation.load_controller("pid")
+
+
+def test_every_law_of_the_registry_is_a_controller():
+    """The one vocabulary: `law_names()` are the analytic controllers of `load_controller`,
+    `encircle eval --controller` and a sweep's baselines."""
+    assert [evaluation.load_controller(name).name for name in law_names()] == law_names()
+    plan = {"experiment": {}, "variant": [{"name": "v", "set": {}}]}
+    assert Sweep.from_dict({**plan, "baselines": law_names()}).baselines == law_names()
+
+
+def test_eval_runs_the_remedied_law(tmp_path, capsys):
+    """`encircle eval --controller remedied` runs the paper's law with the remedies of
+    `GuidanceParams.remedied()`, the same episodes bit for bit."""
+    out = tmp_path / "eval"
+    argv = ["eval", "--controller", "remedied", "--episodes", "2", "--max-time", "20"]
+    assert cli.main([*argv, "--out", str(out)]) == 0
+    assert "remedied" in capsys.readouterr().out
+    report = json.loads((out / "report.json").read_text())
+    assert report["controller"] == "remedied" and report["episodes"] == 2
+    episodes = json.loads((out / "episodes.json").read_text())
+    preset = evaluation.run_episodes(
+        evaluation.Controller("sliding-mode"),
+        [0, 1],
+        max_time=20.0,
+        params=GuidanceParams.remedied(),
+    )
+    rows = json.loads(json.dumps(evaluation.records_to_json(preset)))
+    assert [{**e, "controller": None} for e in episodes] == [
+        {**r, "controller": None} for r in rows
+    ]
+    runs = evaluation.controller_config(evaluation.Controller("remedied"), EnvConfig())
+    assert runs.resolved_scenario.params == GuidanceParams.remedied() != GuidanceParams()
 
 
 def test_tiny_training_and_policy_evaluation(tmp_path, capsys):

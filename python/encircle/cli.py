@@ -1,7 +1,7 @@
 """The ``encircle`` command line: run a scenario, or reproduce the paper's figures.
 
 ``encircle run SCENARIO`` runs one scenario (a built-in name or a TOML file) under the
-sliding-mode law, prints its metrics and writes ``metrics.json`` and a figure (and a GIF with
+paper's law, prints its metrics and writes ``metrics.json`` and a figure (and a GIF with
 ``--gif``). ``encircle reproduce`` does that for the four paper scenarios, with a progress bar
 and GIFs (``--no-gif`` skips them).
 ``encircle eval --controller C --scenario S --episodes N --seed K`` runs a Monte Carlo
@@ -247,9 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     evaluate.add_argument(
         "--controller",
-        default="sliding-mode",
-        help="sliding-mode, no-avoidance, circular-formation, or a policy saved by "
-        "encircle.learning.training (NAME.safetensors with NAME.json beside it)",
+        default=DEFAULTS.law,
+        help=f"a law ({', '.join(encircle.law_names())}; default {DEFAULTS.law}) or a policy "
+        "saved by encircle.learning.training (NAME.safetensors with NAME.json beside it)",
     )
     evaluate.add_argument(
         "--trust-policy-file",

@@ -3,7 +3,9 @@
 Every environment class (``encircle_v1.parallel_env``, :class:`encircle.BatchEnv`,
 :class:`encircle.sb3.EncircleVecEnv`), training and evaluation take ``config=EnvConfig(...)``,
 the same keywords, or both (the keywords then change the given configuration). The schema,
-its defaults, units and rules live once, in the engine; ``EnvConfig.fields()`` lists them.
+its defaults, units, groups, choices and rules live once, in the engine;
+``EnvConfig.fields()`` lists them, and the keyword groups and command-line options here follow
+from it.
 """
 
 from __future__ import annotations
@@ -22,37 +24,22 @@ __all__ = [
     "env_config",
     "fields_table",
     "from_arguments",
+    "group",
 ]
 
-# The keywords of the safety filter, which an evaluation applies to any controller.
-FILTER_FIELDS = ("safety_filter", "filter_range", "filter_margin", "filter_gain")
-# The keywords of sensing and actuator perturbations (`Scenario.run` takes them too).
-PERTURBATION_FIELDS = (
-    "sensing_range_std",
-    "sensing_bearing_std",
-    "sensing_dropout",
-    "sensing_delay",
-    "actuator_tau",
-)
 
-# Keywords whose default is None ("the scenario's"), with the type of their values.
-_OPTIONAL_TYPES: dict[str, type] = {
-    "n_pursuers": int,
-    "dt": float,
-    "safety_filter": str,
-    "filter_range": float,
-    "filter_margin": float,
-}
-# Keywords that take objects rather than one number or string.
-_OBJECTS = ("params", "control", "target_motion", "obstacles", "schedule")
-# Keywords that take one of a few names.
-_CHOICES = {
-    "on_collision": ("terminate", "end", "penalize"),
-    "residual_base": ("saturated", "demand"),
-    "safety_filter": ("none", "reciprocal", "worst-case"),
-    "law": ("sliding-mode", "circular-formation"),
-    "metrics": ("full", "light"),
-}
+def group(name: str) -> tuple[str, ...]:
+    """The keywords of the schema's group ``name`` (``EnvConfig.fields()``' ``group``), in the
+    schema's order."""
+    return tuple(f.name for f in EnvConfig.fields() if f.group == name)
+
+
+# The keywords of the safety filter, which an evaluation applies to any controller.
+FILTER_FIELDS = group("filter")
+# The keywords of sensing and actuator perturbations (`Scenario.run` takes them too).
+PERTURBATION_FIELDS = group("perturbation")
+# How a command-line option reads each value type of the schema ("object": no option).
+_PARSERS: dict[str, type] = {"int": int, "float": float, "str": str, "bool": bool}
 
 
 def env_config(caller: str, config: EnvConfig | None, changes: dict[str, Any]) -> EnvConfig:
@@ -64,10 +51,15 @@ def env_config(caller: str, config: EnvConfig | None, changes: dict[str, Any]) -
 def fields_table() -> str:
     """The schema as a markdown table (keyword, default, unit, meaning), for the docs."""
     rows = ["| keyword | default | unit | meaning |", "|---|---|---|---|"]
-    for name, default, unit, doc in EnvConfig.fields():
-        shown = getattr(default, "name", default) if name == "scenario" else default
-        rows.append(f"| `{name}` | `{shown!r}` | {unit or '-'} | {doc} |")
+    for f in EnvConfig.fields():
+        shown = getattr(f.default, "name", f.default) if f.name == "scenario" else f.default
+        rows.append(f"| `{f.name}` | `{shown!r}` | {f.unit or '-'} | {f.doc} |")
     return "\n".join(rows)
+
+
+def _scalars() -> list[str]:
+    """The keywords that one command-line value sets (every one but the tables and lists)."""
+    return [f.name for f in EnvConfig.fields() if f.type in _PARSERS]
 
 
 def add_arguments(
@@ -79,25 +71,22 @@ def add_arguments(
 ) -> None:
     """Adds one ``--keyword`` option per scalar :class:`EnvConfig` keyword in ``names``
     (default: all of them but ``exclude``): ``--n-pursuers``, ``--collision-penalty``, ...,
-    each defaulting to None (the schema's default, shown in its help); a switch is
-    ``--keyword`` / ``--no-keyword``. ``types`` replaces the parsing of some keywords (such as
-    a whole number >= 1)."""
-    fields = {name: (default, unit, doc) for name, default, unit, doc in EnvConfig.fields()}
-    for name in fields if names is None else names:
-        if names is None and (name in _OBJECTS or name in exclude):
-            continue
-        default, unit, doc = fields[name]
-        shown = default.name if name == "scenario" else default
+    each defaulting to None (the schema's default, shown in its help), its choices those of the
+    schema; a switch is ``--keyword`` / ``--no-keyword``. ``types`` replaces the parsing of
+    some keywords (such as a whole number >= 1)."""
+    fields = {f.name: f for f in EnvConfig.fields()}
+    for name in [n for n in _scalars() if n not in exclude] if names is None else names:
+        f = fields[name]
+        shown = f.default.name if name == "scenario" else f.default
         option = "--" + name.replace("_", "-")
-        help_text = f"{doc}{f' [{unit}]' if unit else ''}; default {shown}"
-        if isinstance(default, bool):
+        help_text = f"{f.doc}{f' [{f.unit}]' if f.unit else ''}; default {shown}"
+        if f.type == "bool":
             parser.add_argument(option, action=argparse.BooleanOptionalAction, help=help_text)
             continue
-        kind = _OPTIONAL_TYPES.get(name) or (str if name == "scenario" else type(default))
         parser.add_argument(
             option,
-            type=(types or {}).get(name, kind),
-            choices=_CHOICES.get(name),
+            type=(types or {}).get(name, _PARSERS[f.type]),
+            choices=f.choices,
             help=help_text,
         )
 
@@ -105,6 +94,5 @@ def add_arguments(
 def from_arguments(args: argparse.Namespace, names: Iterable[str] | None = None) -> dict[str, Any]:
     """The keywords that :func:`add_arguments` options (of ``names``, default all) set on the
     command line."""
-    if names is None:
-        names = (name for name, *_ in EnvConfig.fields() if name not in _OBJECTS)
-    return {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
+    chosen = _scalars() if names is None else names
+    return {n: getattr(args, n) for n in chosen if getattr(args, n, None) is not None}

@@ -9,14 +9,13 @@ learned policies act through :meth:`encircle.learning.policy.Policy.act`, which 
 observations in chunks of a fixed size, so an episode's record is the same whatever ``batch``.
 
 Conventions (those of the multi-agent encirclement literature, see ``docs/results.md``): an
-episode **collides** when any pair
-comes closer than ``collision_radius`` at any time (closest approach inside each physics step
-included); it **succeeds** when it does not collide and every pursuer is enclosed (|e_i| below
-``enclose_tolerance`` and staying there) by the end. Collisions are only recorded, never acted
-on (``on_collision="penalize"``), so every episode lasts ``max_time``. With a safety filter
-(``safety_filter="reciprocal"`` or ``"worst-case"``, see ``docs/safety.md``) every controller's
-acceleration goes through it, and the records carry its intervention rate (fraction of
-pursuer-steps it changed), mean correction |a - a_nom| [m/s^2] and infeasible steps (all 0
+episode **collides** when any pair comes closer than ``collision_radius`` at any time (closest
+approach inside each physics step included); it **succeeds** when it does not collide and every
+pursuer is enclosed (|e_i| below ``enclose_tolerance`` and staying there) by the end. Collisions
+are only recorded, never acted on (``on_collision="penalize"``), so every episode lasts
+``max_time``. With a safety filter (``safety_filter``, see ``docs/safety.md``) every
+controller's acceleration goes through it, and the records carry its intervention rate (fraction
+of pursuer-steps it changed), mean correction |a - a_nom| [m/s^2] and infeasible steps (all 0
 without a filter). With dynamic obstacles (``obstacles=``, see ``docs/environment.md``) a
 pursuer that comes closer than ``collision_radius`` to an obstacle's disc collides too: the
 record's ``collision`` (and ``colliding_pursuers``) count both kinds, and
@@ -35,8 +34,9 @@ from typing import Any
 import numpy as np
 
 from encircle import _native
+from encircle._native import law_names
 from encircle.analysis import wilson_interval  # re-exported: users import it from here
-from encircle.config import FILTER_FIELDS, PERTURBATION_FIELDS, EnvConfig, env_config
+from encircle.config import FILTER_FIELDS, PERTURBATION_FIELDS, EnvConfig, env_config, group
 
 __all__ = [
     "Controller",
@@ -48,23 +48,18 @@ __all__ = [
     "wilson_interval",
 ]
 
-ANALYTIC = ("sliding-mode", "no-avoidance", "circular-formation")
-# The keywords of the world an episode runs in, which an evaluation applies to any controller,
-# learned ones included: the episodes' values replace those it was trained with (a learned one
-# keeps its observation, so `observe_target_velocity` is not among them).
-WORLD_FIELDS = (
-    "target_motion",
-    "target_feedforward",
-    "obstacles",
-    "schedule",
-    *PERTURBATION_FIELDS,
-)
+# The keywords of the world an episode runs in (the schema's groups "world" and
+# "perturbation"), which an evaluation applies to any controller, learned ones included: the
+# episodes' values replace those it was trained with (a learned one keeps its observation, so
+# `observe_target_velocity`, of the group "observation", is not among them).
+WORLD_FIELDS = group("world") + PERTURBATION_FIELDS
 
 
 @dataclass(frozen=True)
 class Controller:
-    """What drives the pursuers: a law (``sliding-mode``, ``no-avoidance`` or the second
-    baseline ``circular-formation``, see ``docs/safety.md``) or a policy.
+    """What drives the pursuers: a law of the engine's registry (``name`` one of
+    :func:`encircle.law_names`: the paper's law, without its repulsion, with its remedies, or the
+    circular formation of the second baseline; see ``docs/safety.md``) or a policy.
 
     ``policy`` is an :class:`encircle.learning.policy.Policy`; ``env_config`` holds the keywords it
     was trained with (control mode, decision_dt, residual_scale, ...).
@@ -76,19 +71,19 @@ class Controller:
 
 
 def load_controller(spec: str, *, trust: bool = False) -> Controller:
-    """``"sliding-mode"``, ``"no-avoidance"``, ``"circular-formation"``, or the path of a policy
-    saved by :func:`encircle.learning.training.train` (``NAME.safetensors`` with ``NAME.json``
-    beside it), loaded by :func:`encircle.learning.policy.load_policy` without executing anything
-    from the files. With
-    ``trust=True`` an SB3 ``.zip`` is loaded by SB3 itself, which executes code stored in it."""
-    if spec in ANALYTIC:
+    """A law's name (one of :func:`encircle.law_names`) or the path of a policy saved by
+    :func:`encircle.learning.training.train` (``NAME.safetensors`` with ``NAME.json`` beside it),
+    loaded by :func:`encircle.learning.policy.load_policy` without executing anything from the
+    files. With ``trust=True`` an SB3 ``.zip`` is loaded by SB3 itself, which executes code
+    stored in it."""
+    if spec in law_names():
         return Controller(spec)
     path = Path(spec)
     if not path.exists():
         from encircle.exceptions import UnknownOptionError
 
         raise UnknownOptionError(
-            f"unknown controller `{spec}`; expected one of: {', '.join(ANALYTIC)}, or a policy "
+            f"unknown controller `{spec}`; expected one of: {', '.join(law_names())}, or a policy "
             "saved by encircle.learning.training (NAME.safetensors with NAME.json beside it)"
         )
     from encircle.exceptions import PolicyError
@@ -186,8 +181,10 @@ def controller_config(controller: Controller, episodes: EnvConfig) -> EnvConfig:
         return episodes.replace(
             **evaluation,
             control="analytic",
-            law="circular-formation" if controller.name == "circular-formation" else "sliding-mode",
-            params=params.replace(avoidance=controller.name == "sliding-mode"),
+            law=controller.name,
+            # The law's name says whether the repulsion acts (the law without it switches it
+            # off), whatever parameters the episodes carry (a sweep's base may switch it off).
+            params=params.replace(avoidance=True),
             decision_dt=_longest_decision(episodes.max_time, dt),
         )
     trained = EnvConfig.from_dict(controller.env_config or {})

@@ -27,11 +27,11 @@ Each (variant, seed) is one Ray Tune trial (:func:`run_trial`): it trains that s
 train``: ``policy.safetensors``, ``best.safetensors``, ``evaluations.json``, TensorBoard) and
 evaluates the final and the best policy on the held-out episodes, written to
 ``OUT/<variant>/s<seed>/heldout.json`` (every episode's record) and reported to Tune. The
-analytic baselines run on the same episodes in the driver (``OUT/baselines/<name>.json``):
-``sliding-mode`` (the paper's law), ``no-avoidance`` (the law without the repulsion) and
-``remedied`` (the law with ``GuidanceParams.remedied()``). Finally :func:`write_report` writes
-``OUT/results.md``, ``OUT/results.json`` and ``OUT/profile.png`` (the statistics of
-:mod:`encircle.learning.aggregate`).
+analytic baselines run on the same episodes in the driver (``OUT/baselines/<name>.json``), each
+a law of the engine's registry (:func:`encircle.law_names`): by default the paper's law, the law
+without the repulsion and the law with the remedies of ``GuidanceParams.remedied()``. Finally
+:func:`write_report` writes ``OUT/results.md``, ``OUT/results.json`` and ``OUT/profile.png``
+(the statistics of :mod:`encircle.learning.aggregate`).
 
 The held-out episodes are those of the base experiment's ``[env]`` (scenario, pursuers, episode
 length, enclose tolerance); a learned policy keeps the rest of its own configuration (its
@@ -61,6 +61,7 @@ from typing import Any
 import numpy as np
 
 from encircle import atomic
+from encircle._native import law_names
 from encircle.analysis import wilson_interval
 from encircle.exceptions import ConfigError, EncircleError, UnknownKeywordError, UnknownOptionError
 from encircle.learning.experiment import (
@@ -74,6 +75,7 @@ from encircle.tables import markdown_table
 
 __all__ = ["HeldOut", "Sweep", "Variant", "load_sweep", "run_sweep", "run_trial", "write_report"]
 
+#: The baselines of a sweep file that names none (any of :func:`encircle.law_names` may be one).
 BASELINES = ("sliding-mode", "no-avoidance", "remedied")
 #: Folder names inside OUT that a variant may not take.
 RESERVED = ("baselines", "tune")
@@ -155,9 +157,10 @@ class Sweep:
         ):
             raise ConfigError(f"seeds = {self.seeds!r} must be distinct whole numbers >= 0")
         for name in self.baselines:
-            if name not in BASELINES:
+            if name not in law_names():
                 raise UnknownOptionError(
-                    f"baselines entry {name!r} is not a baseline; expected: {', '.join(BASELINES)}"
+                    f"baselines entry {name!r} is not a baseline; expected one of: "
+                    + ", ".join(law_names())
                 )
         if len(set(self.baselines)) < len(self.baselines):
             raise ConfigError(f"baselines = {self.baselines!r} must be distinct")
@@ -441,7 +444,6 @@ def _trainable(config: dict[str, Any], plan: dict[str, Any]) -> None:
 
 def run_baselines(plan: dict[str, Any]) -> list[Path]:
     """Evaluates the analytic baselines on the held-out episodes into ``OUT/baselines``."""
-    import encircle
     from encircle.learning import evaluation
 
     base = Experiment.from_dict(plan["base"])
@@ -452,11 +454,8 @@ def run_baselines(plan: dict[str, Any]) -> list[Path]:
     for name in plan["baselines"]:
         if plan.get("resume") and (folder / f"{name}.json").exists():
             continue
-        params = encircle.GuidanceParams.remedied() if name == "remedied" else None
-        law = "sliding-mode" if name == "remedied" else name
-        result = evaluate(
-            evaluation.Controller(law), heldout_config(base, max(heldout.radii), params), heldout
-        )
+        episodes = heldout_config(base, max(heldout.radii))
+        result = evaluate(evaluation.Controller(name), episodes, heldout)
         entry = {"name": name, "final": result}
         written.append(
             atomic.write_text(folder / f"{name}.json", json.dumps(entry, indent=1) + "\n")
