@@ -6,6 +6,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parents[1] / "python" / "encircle"
 MAX_FUNCTION_LINES = 100
 
@@ -106,3 +108,26 @@ def long_functions(limit: int = MAX_FUNCTION_LINES) -> list[str]:
 def test_no_function_is_over_100_lines():
     assert long_functions() == []
     assert long_functions(limit=60), "the walk sees the package's longer functions"
+
+
+def test_the_documented_import_paths_resolve():
+    """The paths the README and docs show, each the module or object where the code lives."""
+    import gymnasium
+
+    import encircle
+    from encircle import encircle_v1
+    from encircle.envs import batch_env, gym_env, pettingzoo_env
+    from encircle.learning import experiment, sweep
+
+    assert encircle.parallel_env is encircle_v1.parallel_env
+    assert isinstance(encircle.parallel_env(), pettingzoo_env.EncircleParallelEnv)
+    assert encircle.BatchEnv is batch_env.BatchEnv
+    assert encircle.EnvConfig is encircle._native.EnvConfig
+    assert encircle.experiment is experiment and encircle.sweep is sweep
+    assert "Experiment" in (encircle.experiment.__doc__ or "")
+    env = gymnasium.make("encircle/Encircle-v0")
+    assert isinstance(env.unwrapped, gym_env.EncircleGymEnv)
+    pytest.importorskip("stable_baselines3")
+    from encircle.sb3 import EncircleVecEnv
+
+    assert EncircleVecEnv(1).num_envs == encircle.EnvConfig().resolved_scenario.n_pursuers

@@ -340,3 +340,11 @@ def test_every_command_line_option_parses_its_value():
     assert all(a.type is not type(None) for a in dests.values())
     args = parser.parse_args(["--sensing-delay", "5", "--actuator-tau", "0.2"])
     assert config_module.from_arguments(args) == {"sensing_delay": 5, "actuator_tau": 0.2}
+    # Types, choices and groups are the schema's.
+    assert dests["law"].choices == encircle.law_names()
+    assert dests["safety_filter"].choices[0] == "none"
+    switch = parser.parse_args(["--no-target-feedforward", "--n-pursuers", "4"])
+    assert config_module.from_arguments(switch) == {"target_feedforward": False, "n_pursuers": 4}
+    fields = {f.name: f for f in EnvConfig.fields()}
+    assert {fields[n].group for n in config_module.PERTURBATION_FIELDS} == {"perturbation"}
+    assert "actuator_tau" in config_module.PERTURBATION_FIELDS
