@@ -1,0 +1,266 @@
+"""Regression tests for the findings of issue 24 (Reliability II: 575 hostile inputs). Each test
+names its finding (D1-D15) and reproduces the input that exposed it; every one must raise a typed
+``encircle.EncircleError`` (or, for the CLI, exit 2 with one line) instead of escaping untyped,
+loading corrupt state or running without bound."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import struct
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import encircle
+from encircle import (
+    BatchEnv,
+    ConfigError,
+    EncircleError,
+    PolicyError,
+    ResourceError,
+    SnapshotError,
+    UnknownKeywordError,
+    UnknownOptionError,
+)
+from encircle.cli import main as cli
+
+
+def snapshot_after(steps: int = 5) -> dict[str, Any]:
+    env = BatchEnv(1)
+    env.reset(seed=3)
+    for _ in range(steps):
+        env.step(None)
+    return env.state_dict()
+
+
+def with_bytes(state: dict[str, Any], offset: int, value: bytes) -> dict[str, Any]:
+    engine = bytearray(state["engine"])
+    engine[offset : offset + len(value)] = value
+    return {**state, "engine": bytes(engine)}
+
+
+# D1: NaN in a restored field that the loader did not check (the cached observations at byte
+# 1042, the effort accumulator at byte 1191 of a 1-env snapshot after 5 steps).
+@pytest.mark.parametrize("offset", [1042, 1191])
+def test_d1_snapshot_with_nan_does_not_load(offset: int):
+    state = with_bytes(snapshot_after(), offset, struct.pack("<d", math.nan))
+    with pytest.raises(SnapshotError):
+        BatchEnv(1).load_state_dict(state)
+
+
+# D2: a checksum over the body: no single-bit flip loads.
+def test_d2_no_single_bit_flip_loads():
+    state = snapshot_after()
+    size = len(state["engine"])
+    rng = np.random.default_rng(24)
+    for bit in rng.choice(size * 8, size=300, replace=False):
+        engine = bytearray(state["engine"])
+        engine[bit // 8] ^= 1 << (bit % 8)
+        with pytest.raises(SnapshotError):
+            BatchEnv(1).load_state_dict({**state, "engine": bytes(engine)})
+
+
+# D3: the work per call is bounded up front, with an error that states the bound.
+def test_d3_physics_steps_per_decision_are_bounded():
+    with pytest.raises(ResourceError, match="physics steps"):
+        BatchEnv(1, dt=1e-9, decision_dt=1e9, max_time=1e9)
+
+
+def test_d3_pursuers_per_env_are_bounded():
+    with pytest.raises(ResourceError, match="n_pursuers"):
+        BatchEnv(1, n_pursuers=10**6)
+
+
+def test_d3_step_answers_ctrl_c_within_a_second():
+    env = BatchEnv(1, n_pursuers=20_000, decision_dt=5.0)
+    env.reset(seed=0)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        timer = threading.Timer(0.5, lambda: signal.raise_signal(signal.SIGINT))
+        start = time.monotonic()
+        timer.start()
+        with pytest.raises(KeyboardInterrupt):
+            env.step(None)
+        assert time.monotonic() - start < 2.5
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)
+
+
+# D4: pyo3's argument conversions escape untyped.
+D4_CALLS: list[tuple[str, Callable[[], object]]] = [
+    ("BatchEnv(-1)", lambda: BatchEnv(-1)),
+    ("BatchEnv(2**64)", lambda: BatchEnv(2**64)),
+    ("BatchEnv(1.5)", lambda: BatchEnv(1.5)),  # type: ignore[arg-type]
+    ("threads=-1", lambda: BatchEnv(1, threads=-1)),
+    ("reset_env(-1)", lambda: BatchEnv(1).reset_env(-1)),
+    ("summary(-1)", lambda: BatchEnv(1).summary(-1)),
+    ("Scenario.run(seed=-1)", lambda: encircle.Scenario("random-annulus").run(seed=-1)),
+    ("with_n_pursuers(-1)", lambda: encircle.Scenario("random-annulus").with_n_pursuers(-1)),
+    (
+        "initial_states(seed=2**64)",
+        lambda: encircle.Scenario("random-annulus").initial_states(seed=2**64),
+    ),
+    (
+        "simulate(steps=-1)",
+        lambda: encircle.simulate(
+            np.array([[300.0, 0.0, 1.0], [0.0, 300.0, 2.0]]),
+            encircle.GuidanceParams(),
+            dt=0.01,
+            steps=-1,
+        ),
+    ),
+    ("set_memory_limit(-1)", lambda: encircle.set_memory_limit(-1)),
+    ("set_memory_limit(2**70)", lambda: encircle.set_memory_limit(2**70)),
+    ("set_memory_limit(1.5)", lambda: encircle.set_memory_limit(1.5)),  # type: ignore[arg-type]
+    ("from_snapshot(None)", lambda: encircle._native.EnvBatch.from_snapshot(None)),  # type: ignore[arg-type]
+    ("from_toml(5)", lambda: encircle.EnvConfig.from_toml(5)),  # type: ignore[arg-type]
+    ("from_dict({1: 2})", lambda: encircle.EnvConfig.from_dict({1: 2})),  # type: ignore[dict-item]
+    ('GuidanceParams(k="10")', lambda: encircle.GuidanceParams(k="10")),  # type: ignore[arg-type]
+]
+
+
+@pytest.mark.parametrize("call", [c for _, c in D4_CALLS], ids=[n for n, _ in D4_CALLS])
+def test_d4_bad_arguments_are_typed(call: Callable[[], object]):
+    with pytest.raises(ConfigError):
+        call()
+
+
+def test_d4_guidance_params_replace_unknown_keyword():
+    with pytest.raises(UnknownKeywordError, match="bogus"):
+        encircle.GuidanceParams().replace(bogus=1)
+
+
+def test_d4_vec_env_negative_size():
+    from encircle.sb3 import EncircleVecEnv
+
+    with pytest.raises(ConfigError):
+        EncircleVecEnv(-1)
+
+
+def test_d4_cli_seed_beyond_u64_is_a_usage_error(capsys: pytest.CaptureFixture[str]):
+    assert cli(["run", "random-annulus", "--seed", str(2**64)]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+# D5 and D15: actions converted with bare numpy.
+def test_d5_parallel_env_string_action():
+    env = encircle.parallel_env()
+    env.reset(seed=0)
+    with pytest.raises(ConfigError):
+        env.step({a: "abc" for a in env.agents})
+
+
+def test_d5_vec_env_wrong_action_count():
+    from encircle.sb3 import EncircleVecEnv
+
+    vec = EncircleVecEnv(2)
+    vec.reset()
+    with pytest.raises(ConfigError):
+        vec.step(np.zeros(11))
+
+
+def test_d5_ragged_actions():
+    env = BatchEnv(1)
+    env.reset(seed=0)
+    with pytest.raises(ConfigError):
+        env.step([[0.0] * 6, [0.0]])
+
+
+def test_d15_complex_actions_are_refused():
+    env = BatchEnv(1)
+    env.reset(seed=0)
+    with pytest.raises(ConfigError):
+        env.step(np.zeros((1, 6), complex))
+
+
+# D6: a caller that marks a returned buffer read-only.
+def test_d6_read_only_buffer_is_a_typed_error_or_works():
+    env = BatchEnv(1)
+    obs, _ = env.reset(seed=1)
+    obs.flags.writeable = False
+    try:
+        env.step(None)
+    except EncircleError:
+        pass
+
+
+# D7: an unknown render mode.
+def test_d7_unknown_render_mode():
+    with pytest.raises(UnknownOptionError, match="render_mode"):
+        encircle.parallel_env(render_mode="x")
+
+
+# D8: policy sidecars beyond float range, nested too deep, or of the wrong type.
+@pytest.mark.parametrize(
+    "text",
+    [
+        '{"architecture": {"log_std_init": 1' + "0" * 400 + "}}",
+        "[" * 100_000 + "]" * 100_000,
+        '{"env_config": "a string"}',
+    ],
+    ids=["beyond-float", "deep", "env-config-string"],
+)
+def test_d8_hostile_sidecar(tmp_path: Path, text: str):
+    (tmp_path / "p.json").write_text(text)
+    (tmp_path / "p.safetensors").write_bytes(b"")
+    with pytest.raises(PolicyError):
+        encircle.policy.load_policy(tmp_path / "p.safetensors")
+
+
+# D10: seed lists are materialised before any check.
+def test_d10_huge_episode_count_is_a_resource_error(capsys: pytest.CaptureFixture[str]):
+    assert cli(["eval", "--controller", "sliding-mode", "--episodes", str(10**12)]) == 2
+    assert "episodes" in capsys.readouterr().err
+
+
+# D11: experiment and sweep inputs reported as internal errors.
+def test_d11_empty_controller_name(capsys: pytest.CaptureFixture[str]):
+    assert cli(["eval", "--controller", "", "--episodes", "1"]) == 2
+    assert "internal error" not in capsys.readouterr().err
+
+
+def test_d11_non_utf8_experiment(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    path = tmp_path / "e.toml"
+    path.write_bytes(b"\xff\xfe[ppo]\n")
+    assert cli(["train", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert "internal error" not in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+# D12: argparse errors are one line.
+def test_d12_argparse_error_is_one_line(capsys: pytest.CaptureFixture[str]):
+    with pytest.raises(SystemExit) as exit_:
+        cli(["run", "paper-six", "--seed", "-1"])
+    assert exit_.value.code == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+# D13: an output path that is a regular file.
+def test_d13_out_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert cli(["run", "paper-six", "--out", str(target)]) == 2
+    assert "exists" in capsys.readouterr().err
+
+
+# Limits stated in the issue: GuidanceParams pickles (a fix already in; kept as a test).
+def test_guidance_params_pickle_round_trips():
+    import pickle
+
+    params = encircle.GuidanceParams().replace(k=12.0)
+    assert pickle.loads(pickle.dumps(params)) == params
+
+
+def test_sidecar_json_error_names_the_file(tmp_path: Path):
+    (tmp_path / "p.json").write_text(json.dumps({"format": 1}))
+    (tmp_path / "p.safetensors").write_bytes(b"")
+    with pytest.raises(PolicyError, match="p"):
+        encircle.policy.load_policy(tmp_path / "p.safetensors")
