@@ -10,9 +10,11 @@
 //! `final_obs`), the configuration (as TOML, which round-trips every float exactly) and the
 //! autoreset mode. A batch restored from it steps to the same bits as the original.
 //!
-//! Format: a header (`MAGIC`, [`SNAPSHOT_VERSION`]) then the body, both in postcard (floats
-//! as their IEEE bytes). Reading checks the header, that the body decodes with nothing left
-//! over, every length and index against the configuration, and (when restoring into an
+//! Format: a header (`MAGIC`, [`SNAPSHOT_VERSION`], the CRC-32 of the body's bytes) then the
+//! body, both in postcard (floats as their IEEE bytes). Reading checks the header, the body's
+//! checksum (CRC-32 detects every error of up to 32 consecutive bits, so any single flipped bit
+//! or byte is refused, not loaded as a slightly different state), that the body decodes with
+//! nothing left over, every length and index against the configuration, and (when restoring into an
 //! existing batch) that the configuration, batch size and autoreset mode are the batch's; any
 //! failure is an [`EncircleError::Snapshot`] saying what is wrong, and nothing is changed.
 
@@ -30,13 +32,16 @@ const MAGIC: [u8; 8] = *b"encircle";
 /// state ([`crate::target_motion`]), their obstacles and the per-pursuer obstacle-collision
 /// flags and times ([`crate::obstacles`]), their progress through the schedule of joining
 /// and leaving pursuers ([`crate::schedule`]), the actuator lag's state
-/// ([`crate::actuator`]) and the sensing state ([`crate::sensing`]).
-pub const SNAPSHOT_VERSION: u32 = 2;
+/// ([`crate::actuator`]) and the sensing state ([`crate::sensing`]). 3: the header carries
+/// the body's CRC-32.
+pub const SNAPSHOT_VERSION: u32 = 3;
 
 #[derive(Serialize, Deserialize)]
 struct Header {
     magic: [u8; 8],
     version: u32,
+    /// `crc32fast::hash` of the body's bytes.
+    checksum: u32,
 }
 
 /// The body of [`SNAPSHOT_VERSION`].
@@ -79,6 +84,13 @@ fn decode(bytes: &[u8]) -> Result<(Body, SnapshotSetup)> {
         return Err(EncircleError::snapshot(format!(
             "format version {}, but this encircle reads version {SNAPSHOT_VERSION}",
             header.version
+        )));
+    }
+    let checksum = crc32fast::hash(rest);
+    if checksum != header.checksum {
+        return Err(EncircleError::snapshot(format!(
+            "corrupt bytes (the body's CRC-32 is {checksum:#010x}, the header says {:#010x})",
+            header.checksum
         )));
     }
     let (body, rest) = postcard::take_from_bytes::<Body>(rest).map_err(corrupt)?;
@@ -148,13 +160,15 @@ impl EnvBatch {
             elapsed: self.elapsed.clone(),
             outputs: OutputBuffers::copy_of(out),
         };
+        let fail = |e: postcard::Error| EncircleError::snapshot(format!("cannot encode ({e})"));
+        let body = postcard::to_allocvec(&body).map_err(fail)?;
         let header = Header {
             magic: MAGIC,
             version: SNAPSHOT_VERSION,
+            checksum: crc32fast::hash(&body),
         };
-        let fail = |e: postcard::Error| EncircleError::snapshot(format!("cannot encode ({e})"));
         let mut bytes = postcard::to_allocvec(&header).map_err(fail)?;
-        bytes.extend(postcard::to_allocvec(&body).map_err(fail)?);
+        bytes.extend(body);
         Ok(bytes)
     }
 
@@ -295,14 +309,19 @@ mod tests {
         future[MAGIC.len()] = SNAPSHOT_VERSION as u8 + 1;
         let newer = format!("format version {}", SNAPSHOT_VERSION + 1);
         assert!(message(&mut env, &mut out, &future).contains(&newer));
-        // Every truncation and every flipped byte is an error or a valid state, never a panic.
+        // Every truncation, every flipped bit and every flipped byte is an error.
         for cut in 0..bytes.len() {
             assert!(env.restore(&bytes[..cut], &mut out.view()).is_err());
         }
-        for k in (MAGIC.len() + 1..bytes.len()).step_by(3) {
-            let mut flipped = bytes.clone();
-            flipped[k] ^= 0x5a;
-            let _ = env.restore(&flipped, &mut out.view());
+        for k in 0..bytes.len() {
+            for mask in [0x01, 0x10, 0x80, 0x5a] {
+                let mut flipped = bytes.clone();
+                flipped[k] ^= mask;
+                assert!(
+                    env.restore(&flipped, &mut out.view()).is_err(),
+                    "byte {k} ^ {mask:#x} loaded"
+                );
+            }
         }
         env.restore(&bytes, &mut out.view()).unwrap();
         assert_eq!(out, before);
