@@ -135,7 +135,7 @@ def test_a_snapshot_that_does_not_fit_says_why_and_changes_nothing():
         (encircle_v1.parallel_env(**CONFIG), state, "holds 2 environments, this env 1"),
         (env, {"engine": b"not a snapshot"}, "not an encircle env snapshot"),
         (env, {"engine": data[:-7]}, "corrupt bytes"),
-        (env, {"engine": data + b"\0"}, "1 bytes after the end"),
+        (env, {"engine": data + b"\0"}, "CRC-32"),
         (env, {"engine": data[:8] + b"\x07" + data[9:]}, "format version 7"),
         (env, {"engine": "text"}, "needs a dict from BatchEnv.state_dict()"),
         (env, data, "needs a dict"),
