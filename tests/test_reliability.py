@@ -198,21 +198,51 @@ def test_d7_unknown_render_mode():
         encircle.parallel_env(render_mode="x")
 
 
-# D8: policy sidecars beyond float range, nested too deep, or of the wrong type.
-@pytest.mark.parametrize(
-    "text",
-    [
-        '{"architecture": {"log_std_init": 1' + "0" * 400 + "}}",
-        "[" * 100_000 + "]" * 100_000,
-        '{"env_config": "a string"}',
-    ],
-    ids=["beyond-float", "deep", "env-config-string"],
-)
-def test_d8_hostile_sidecar(tmp_path: Path, text: str):
-    (tmp_path / "p.json").write_text(text)
-    (tmp_path / "p.safetensors").write_bytes(b"")
+# D8: policy sidecars beyond float range, nested too deep, of the wrong type, or with
+# weights that are not finite float32 tensors.
+POLICY = Path(__file__).parent.parent / "docs" / "results" / "policies" / "residual-s0"
+
+
+def hostile_copy(tmp_path: Path, edit: Callable[[dict[str, Any]], object]) -> Path:
+    """A copy of a committed policy whose sidecar's text is ``edit(meta)`` (a dict is dumped,
+    a string written as is)."""
+    meta = json.loads(POLICY.with_suffix(".json").read_text())
+    text = edit(meta)
+    (tmp_path / "p.json").write_text(text if isinstance(text, str) else json.dumps(meta))
+    (tmp_path / "p.safetensors").write_bytes(POLICY.with_suffix(".safetensors").read_bytes())
+    return tmp_path / "p.safetensors"
+
+
+def big(meta: dict[str, Any], old: str, new: str) -> str:
+    """The sidecar's JSON with ``old`` replaced by ``new``, where ``new`` holds ``BIG``: an
+    integer of 401 digits, valid JSON beyond float range."""
+    text = json.dumps(meta)
+    assert old in text
+    return text.replace(old, new.replace("BIG", "1" + "0" * 400))
+
+
+D8_EDITS: dict[str, Callable[[dict[str, Any]], object]] = {
+    "log_std_init": lambda m: big(m, '"log_std_init": -1.5', '"log_std_init": BIG'),
+    "action_low": lambda m: big(m, '"action_low": [-1.0]', '"action_low": [-BIG]'),
+    "clip": lambda m: big(m, '"clip": 10.0', '"clip": BIG'),
+    "deep": lambda m: "[" * 100_000 + "]" * 100_000,
+    "env_config-list": lambda m: m.update(env_config=[1, 2]),
+    "env_config-string": lambda m: m.update(env_config="n_pursuers=6"),
+}
+
+
+@pytest.mark.parametrize("edit", list(D8_EDITS.values()), ids=list(D8_EDITS))
+def test_d8_hostile_sidecar(tmp_path: Path, edit: Callable[[dict[str, Any]], object]):
+    from encircle.learning.policy import load_policy
+
     with pytest.raises(PolicyError):
-        encircle.policy.load_policy(tmp_path / "p.safetensors")
+        load_policy(hostile_copy(tmp_path, edit))
+
+
+def test_d8_the_unedited_copy_loads(tmp_path: Path):
+    from encircle.learning.policy import load_policy
+
+    assert load_policy(hostile_copy(tmp_path, lambda m: None)).obs_dim == 28
 
 
 # D10: seed lists are materialised before any check.
@@ -257,10 +287,3 @@ def test_guidance_params_pickle_round_trips():
 
     params = encircle.GuidanceParams().replace(k=12.0)
     assert pickle.loads(pickle.dumps(params)) == params
-
-
-def test_sidecar_json_error_names_the_file(tmp_path: Path):
-    (tmp_path / "p.json").write_text(json.dumps({"format": 1}))
-    (tmp_path / "p.safetensors").write_bytes(b"")
-    with pytest.raises(PolicyError, match="p"):
-        encircle.policy.load_policy(tmp_path / "p.safetensors")

@@ -100,7 +100,7 @@ def test_short_ppo_run(tmp_path):
 def test_bad_render_mode_and_bad_seed():
     from encircle.exceptions import ConfigError, UnknownOptionError
 
-    with pytest.raises(UnknownOptionError, match="unknown render_mode `bogus`"):
+    with pytest.raises(UnknownOptionError, match="unknown render_mode 'bogus'"):
         EncircleVecEnv(1, render_mode="bogus")
     env = EncircleVecEnv(1, n_pursuers=2, render_mode="rgb_array")
     assert env.render().ndim == 3

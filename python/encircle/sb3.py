@@ -38,8 +38,9 @@ with needed("encircle.sb3"):
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from encircle.config import EnvConfig
-from encircle.envs.engine import EngineFront, engine_snapshot
-from encircle.exceptions import SnapshotError, UnknownOptionError
+from encircle.envs.actions import real_actions
+from encircle.envs.engine import EngineFront, check_render_mode, engine_snapshot
+from encircle.exceptions import ShapeError, SnapshotError
 
 __all__ = ["EncircleVecEnv"]
 
@@ -62,11 +63,7 @@ class EncircleVecEnv(VecEnv, EngineFront):
         threads: int | None = None,
         **changes: Any,
     ) -> None:
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise UnknownOptionError(
-                f"unknown render_mode `{render_mode}`; expected one of: None, "
-                + ", ".join(self.metadata["render_modes"])
-            )
+        check_render_mode(render_mode, self.metadata["render_modes"], "EncircleVecEnv")
         spaces = self._open(
             "EncircleVecEnv", num_envs, config, changes, threads=threads, autoreset_mode="same-step"
         )
@@ -90,7 +87,14 @@ class EncircleVecEnv(VecEnv, EngineFront):
         return self._core.obs.reshape(self.num_envs, -1).copy()
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64).reshape(-1, self.n_pursuers)
+        actions = real_actions(actions, "EncircleVecEnv.step() actions")
+        if actions.size != self.num_envs:
+            raise ShapeError(
+                f"EncircleVecEnv.step() needs {self.num_envs} actions (one per pursuer slot: "
+                f"{self.num_envs // self.n_pursuers} envs x {self.n_pursuers}); got shape "
+                f"{actions.shape}"
+            )
+        self._actions = actions.reshape(-1, self.n_pursuers)
         self._ignored.check(self._actions)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
@@ -136,12 +140,19 @@ class EncircleVecEnv(VecEnv, EngineFront):
         """Puts the batch into ``state`` (from ``state_dict()`` of a batch of the same
         configuration and size); :class:`encircle.SnapshotError` says what does not fit."""
         engine = engine_snapshot(state, "EncircleVecEnv")
-        returns = np.asarray(state.get("returns"), dtype=np.float64)
-        lengths = np.asarray(state.get("lengths"), dtype=np.int64)
+        returns = np.asarray(state.get("returns"), dtype=object)
+        lengths = np.asarray(state.get("lengths"), dtype=object)
         if returns.shape != self._returns.shape or lengths.shape != self._lengths.shape:
             raise SnapshotError(
                 f"EncircleVecEnv.load_state_dict(): returns and lengths must have shape "
                 f"{self._returns.shape}, got {returns.shape} and {lengths.shape}"
+            )
+        if not all(_is_count(x) for x in lengths.flat) or not all(
+            _is_finite(x) for x in returns.flat
+        ):
+            raise SnapshotError(
+                "EncircleVecEnv.load_state_dict(): lengths must be integers in [0, 2**63) and "
+                "returns finite numbers"
             )
         self._core.restore(engine)
         self._returns[:] = returns
@@ -189,3 +200,11 @@ class EncircleVecEnv(VecEnv, EngineFront):
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False] * len(self._get_indices(indices))
+
+
+def _is_count(value: object) -> bool:
+    return isinstance(value, int | np.integer) and 0 <= value < 2**63
+
+
+def _is_finite(value: object) -> bool:
+    return isinstance(value, float | int | np.floating | np.integer) and bool(np.isfinite(value))

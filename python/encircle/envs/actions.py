@@ -1,6 +1,8 @@
-"""The one check that every environment class applies to actions before the engine sees them:
-a non-zero action for a pursuer under ``control="analytic"`` is ignored by the engine, which
-usually means a learner was plugged into the wrong mode, so it warns (once per environment)."""
+"""What every environment class does to actions before the engine sees them: converts them to
+an array of real numbers (:func:`real_actions`: strings, ragged lists, complex numbers and
+objects are an :class:`encircle.ActionError`, not numpy's bare ``ValueError`` or a dropped
+imaginary part), and warns once when a pursuer under ``control="analytic"`` is given a non-zero
+action, which the engine ignores (usually a learner plugged into the wrong mode)."""
 
 from __future__ import annotations
 
@@ -9,9 +11,26 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from encircle.exceptions import IgnoredActionWarning
+from encircle.exceptions import ActionError, IgnoredActionWarning
 
-__all__ = ["IgnoredActions"]
+__all__ = ["IgnoredActions", "real_actions"]
+
+# numpy's kinds of real numbers: signed and unsigned integers and floats.
+_REAL_KINDS = "iuf"
+
+
+def real_actions(value: object, what: str) -> np.ndarray:
+    """``value`` as a float64 array; :class:`encircle.ActionError` naming ``what`` (e.g.
+    ``"BatchEnv.step() actions"``) when it is not an array of real numbers."""
+    try:
+        array = np.asarray(value)
+    except (ValueError, TypeError) as err:
+        raise ActionError(f"{what} must be an array of real numbers; got {err}") from None
+    if array.dtype.kind not in _REAL_KINDS:
+        raise ActionError(
+            f"{what} must hold real numbers (integers or floats); got dtype {array.dtype}"
+        )
+    return array.astype(np.float64, copy=False)
 
 
 class IgnoredActions:

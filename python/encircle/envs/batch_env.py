@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from encircle.config import EnvConfig
+from encircle.envs.actions import real_actions
 from encircle.envs.engine import EngineFront, engine_snapshot
 
 __all__ = ["BatchEnv"]
@@ -72,7 +73,7 @@ class BatchEnv(EngineFront):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One decision. ``actions``: (num_envs, n) or (num_envs, n, 1) in [-1, 1], or None."""
         if actions is not None:
-            actions = np.asarray(actions)
+            actions = real_actions(actions, "BatchEnv.step() actions")
             if actions.ndim == 3 and actions.shape[2] == 1:
                 actions = actions[..., 0]
             self._ignored.check(actions)

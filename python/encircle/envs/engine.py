@@ -10,9 +10,9 @@ from encircle import _native
 from encircle.config import EnvConfig, env_config
 from encircle.envs.actions import IgnoredActions
 from encircle.envs.spaces import action_space, observation_space
-from encircle.exceptions import SnapshotError
+from encircle.exceptions import SnapshotError, UnknownOptionError
 
-__all__ = ["EngineFront", "engine_snapshot"]
+__all__ = ["EngineFront", "check_render_mode", "engine_snapshot"]
 
 
 class EngineFront:
@@ -56,3 +56,11 @@ def engine_snapshot(state: Any, owner: str) -> bytes:
             f"bytes under 'engine'; got {type(state).__name__}"
         )
     return engine
+
+
+def check_render_mode(mode: object, modes: list[str], owner: str) -> None:
+    """:class:`encircle.UnknownOptionError` unless ``mode`` is None or one of ``modes``."""
+    if mode is not None and mode not in modes:
+        raise UnknownOptionError(
+            f"{owner}: unknown render_mode {mode!r}; expected None or one of: {', '.join(modes)}"
+        )

@@ -17,7 +17,8 @@ with needed("encircle.envs.pettingzoo_env"):
 
 from encircle import _native
 from encircle.config import EnvConfig
-from encircle.envs.engine import EngineFront, engine_snapshot
+from encircle.envs.actions import real_actions
+from encircle.envs.engine import EngineFront, check_render_mode, engine_snapshot
 from encircle.envs.spaces import state_space
 from encircle.exceptions import ActionError, RenderWarning, SnapshotError
 
@@ -40,11 +41,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle, EngineFront):
         self, *, render_mode: str | None = None, config: EnvConfig | None = None, **changes: Any
     ) -> None:
         EzPickle.__init__(self, render_mode=render_mode, config=config, **changes)
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(
-                f"render_mode={render_mode!r} is not supported; expected None or one of "
-                f"{self.metadata['render_modes']}"
-            )
+        check_render_mode(render_mode, self.metadata["render_modes"], "parallel_env")
         self.render_mode = render_mode
         # Episodes end under the caller's control, so the core never resets by itself.
         space, action = self._open("parallel_env", 1, config, changes, autoreset_mode="disabled")
@@ -144,7 +141,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle, EngineFront):
                 # The usual form (a sample of the action space): no conversion needed.
                 self._actions[0, i] = action[0]
                 continue
-            value = np.asarray(action, dtype=np.float64)
+            value = real_actions(action, f"the action of {agent!r}")
             if value.size != 1:
                 raise ActionError(
                     f"action of {agent!r} has shape {value.shape}; expected (1,) or a scalar"

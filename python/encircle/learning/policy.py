@@ -231,6 +231,7 @@ def load_policy(path: str | Path, *, trust: bool = False) -> Policy:
             f"`{path}` is not a policy file: expected NAME.safetensors or NAME.json (the safe "
             "format) or an SB3 NAME.zip with NAME.json beside it"
         )
+    _check_weights(state, path)
     network = _build(meta["architecture"], sidecar)
     try:
         network.load_state_dict(state, strict=True)
@@ -241,6 +242,18 @@ def load_policy(path: str | Path, *, trust: bool = False) -> Policy:
         ) from None
     network.set_training_mode(False)
     return Policy(stem.name, network, meta)
+
+
+def _check_weights(state: dict[str, Any], path: Path) -> None:
+    """Every tensor float32 (what SB3 trains; another dtype would be cast without a word) and
+    finite (NaN weights would load and fail later, far from the file)."""
+    import torch
+
+    for name, tensor in state.items():
+        if tensor.dtype != torch.float32:
+            raise PolicyError(f"`{path}`: weight `{name}` is {tensor.dtype}, expected float32")
+        if not bool(torch.isfinite(tensor).all()):
+            raise PolicyError(f"`{path}`: weight `{name}` holds NaN or infinite values")
 
 
 def _versions() -> dict[str, str]:
@@ -314,6 +327,8 @@ def _read_sidecar(path: Path) -> dict[str, Any]:
         raise PolicyError(f"cannot read the policy sidecar `{path}`: {err}") from None
     except (ValueError, UnicodeDecodeError) as err:
         raise PolicyError(f"the policy sidecar `{path}` is not valid JSON: {err}") from None
+    except RecursionError:
+        raise PolicyError(f"the policy sidecar `{path}` nests too deep to be a sidecar") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise PolicyError(
             f'`{path}` is not an encircle policy sidecar (no "format": "{FORMAT}"); an '
@@ -327,7 +342,23 @@ def _read_sidecar(path: Path) -> dict[str, Any]:
         )
     _check_architecture(meta.get("architecture"), path)
     _check_normalization(meta.get("obs_normalization"), meta["architecture"]["obs_dim"], path)
+    if not isinstance(meta.get("env_config", {}), dict):
+        raise PolicyError(
+            f'`{path}`: "env_config" must be an object of environment keywords, got '
+            f"{type(meta['env_config']).__name__}"
+        )
     return meta
+
+
+def _finite(value: Any) -> bool:
+    """A JSON number that is a finite float (an integer beyond float range is not: JSON allows
+    any number of digits, and ``math.isfinite`` would raise on it)."""
+    if type(value) not in (int, float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def _check_architecture(arch: Any, path: Path) -> None:
@@ -342,11 +373,7 @@ def _check_architecture(arch: Any, path: Path) -> None:
         return type(value) is int and 1 <= value <= 1 << 20
 
     def bounds(value: Any, n: int) -> bool:
-        return (
-            isinstance(value, list)
-            and len(value) == n
-            and all(isinstance(v, float | int) and math.isfinite(v) for v in value)
-        )
+        return isinstance(value, list) and len(value) == n and all(_finite(v) for v in value)
 
     ok = isinstance(arch, dict) and arch.get("policy") == "ActorCriticPolicy"
     if ok:
@@ -360,7 +387,7 @@ def _check_architecture(arch: Any, path: Path) -> None:
             and dim(arch.get("action_dim"))
             and bounds(arch.get("action_low"), arch["action_dim"])
             and bounds(arch.get("action_high"), arch["action_dim"])
-            and isinstance(arch.get("log_std_init"), float | int)
+            and _finite(arch.get("log_std_init"))
         )
     if not ok:
         raise PolicyError(
@@ -376,14 +403,10 @@ def _check_normalization(norm: Any, obs_dim: int, path: Path) -> None:
         return
 
     def vector(value: Any) -> bool:
-        return (
-            isinstance(value, list)
-            and len(value) == obs_dim
-            and all(isinstance(v, float | int) and math.isfinite(v) for v in value)
-        )
+        return isinstance(value, list) and len(value) == obs_dim and all(_finite(v) for v in value)
 
     def positive(value: Any) -> bool:
-        return isinstance(value, float | int) and math.isfinite(value) and value > 0
+        return _finite(value) and value > 0
 
     ok = (
         isinstance(norm, dict)
@@ -435,20 +458,23 @@ def _zip_weights(path: Path) -> bytes:
                     f"{MAX_ZIP_WEIGHTS_BYTES}"
                 )
             return archive.read(info)
+    except PolicyError:
+        raise
     except KeyError:
         raise PolicyError(f"`{path}` has no policy.pth: not an SB3 policy zip") from None
-    except (OSError, zipfile.BadZipFile) as err:
+    # Any other exception too: a mutated archive fails in zlib, in a header's fields, ...
+    except Exception as err:
         raise PolicyError(f"cannot read the zip `{path}`: {err}") from None
 
 
 def _torch_weights(data: bytes, path: Path) -> dict[str, Any]:
-    import pickle
-
     import torch
 
     try:
         state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError) as err:
+    # Any exception: these are untrusted bytes, and torch's restricted unpickler fails on
+    # mutated ones with whatever its parsing hits (IndexError, AttributeError, ...).
+    except Exception as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise PolicyError(
             f"refused the weights in `{path}`: they are not plain tensors ({first})"
