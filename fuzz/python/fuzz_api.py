@@ -1,7 +1,11 @@
 """Fuzzes the public Python API with hypothesis: any arguments to ``simulate``, ``Scenario``
 (text, runs), ``GuidanceParams``, ``guidance_accel`` and ``nearest_colliding`` must either work,
 with finite outputs, or raise a typed error (``encircle.EncircleError``, or the ``TypeError`` /
-``OverflowError`` of an argument of the wrong Python type). A panic, an ``InternalError``, any
+``OverflowError`` of an argument of the wrong Python type). Files from elsewhere are held to
+``encircle.EncircleError`` alone: env snapshots with flipped bits, bytes overwritten (NaN among
+them) or cut short must be refused (a ``SnapshotError``) or load into a state that steps to
+finite outputs; policy sidecars with values replaced (other types, integers beyond float range,
+deep nesting) must be refused (a ``PolicyError``) or load. A panic, an ``InternalError``, any
 other exception, a non-finite output or a crash of the interpreter is a bug.
 
     python fuzz/python/fuzz_api.py --seconds 600      # fuzz for 10 minutes, print the counts
@@ -19,10 +23,14 @@ inputs (CI must not fail on an input nobody has seen); the printed digest of the
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import math
+import shutil
+import struct
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -36,6 +44,10 @@ import encircle
 
 CORPUS = Path(__file__).resolve().parents[1] / "corpus" / "python"
 ALLOWED = (encircle.EncircleError, TypeError, OverflowError)
+#: Calls whose input is a file from elsewhere: only encircle's own errors are allowed.
+FILE_CALLS = ("snapshot", "sidecar")
+#: A committed policy whose sidecar the "sidecar" call mutates.
+POLICY = Path(__file__).resolve().parents[2] / "docs" / "results" / "policies" / "residual-s0"
 PARAM_NAMES = (
     "speed",
     "radius",
@@ -204,6 +216,87 @@ def call_nearest(args: dict[str, Any]) -> None:
     assert ((nearest >= -1) & (nearest < len(args["states"]))).all()
 
 
+@functools.cache
+def _snapshot() -> bytes:
+    """The engine bytes of one environment 5 decisions into an episode."""
+    env = encircle.BatchEnv(1)
+    env.reset(seed=3)
+    for _ in range(5):
+        env.step(None)
+    return bytes(env.state_dict()["engine"])
+
+
+def call_snapshot(args: dict[str, Any]) -> None:
+    data = bytearray(_snapshot())
+    for offset, value in args["writes"]:
+        start = offset % len(data)
+        data[start : start + len(value) // 2] = bytes.fromhex(value)
+    for bit in args["flips"]:
+        data[bit % (8 * len(data)) // 8] ^= 1 << (bit % 8)
+    env = encircle.BatchEnv(1)
+    env.load_state_dict({"engine": bytes(data[: args["keep"]])})
+    obs, rewards, *_ = env.step(None)
+    _finite(obs, rewards)
+
+
+def call_sidecar(args: dict[str, Any]) -> None:
+    from encircle.learning.policy import load_policy
+
+    meta = json.loads(POLICY.with_suffix(".json").read_text())
+    deep = []
+    for path, value in args["edits"]:
+        node = meta
+        for key in path[:-1]:
+            node = node.setdefault(key, {}) if isinstance(node, dict) else {}
+        if isinstance(node, dict):
+            # json.dumps cannot write nesting past Python's limit: a marker, replaced below.
+            if isinstance(value, dict):
+                deep.append(value["deep"])
+                value = f"@@deep{len(deep) - 1}@@"
+            node[path[-1]] = value
+    text = json.dumps(meta)
+    for k, depth in enumerate(deep):
+        text = text.replace(f'"@@deep{k}@@"', "[" * depth + "]" * depth)
+    # One fixed folder, so that error messages (which name the file) repeat across runs.
+    folder = Path(tempfile.gettempdir()) / "encircle-fuzz-sidecar"
+    folder.mkdir(exist_ok=True)
+    try:
+        (folder / "p.json").write_text(text)
+        (folder / "p.safetensors").write_bytes(POLICY.with_suffix(".safetensors").read_bytes())
+        policy = load_policy(folder / "p.safetensors")
+        _finite(policy.act(np.zeros((1, policy.obs_dim))))
+    finally:
+        shutil.rmtree(folder)
+
+
+SIDECAR_KEYS = (
+    ("format",),
+    ("format_version",),
+    ("weights_sha256",),
+    ("env_config",),
+    ("env_config", "n_pursuers"),
+    ("architecture",),
+    ("architecture", "net_arch"),
+    ("architecture", "obs_dim"),
+    ("architecture", "action_low"),
+    ("architecture", "log_std_init"),
+    ("architecture", "activation"),
+    ("obs_normalization",),
+    ("obs_normalization", "clip"),
+    ("obs_normalization", "mean"),
+)
+
+
+def sidecar_values() -> st.SearchStrategy[Any]:
+    """Values of other types, integers beyond float range and nesting past Python's limit."""
+    return st.one_of(
+        anything(),
+        st.integers(-(10**400), 10**400),
+        st.lists(st.one_of(numbers(), st.integers(-(10**400), 10**400)), max_size=4),
+        st.fixed_dictionaries({"deep": st.integers(1, 100_000)}),
+    )
+
+
 CALLS: dict[str, tuple[Callable[[dict[str, Any]], None], st.SearchStrategy[dict[str, Any]]]] = {
     "simulate": (
         call_simulate,
@@ -256,6 +349,37 @@ CALLS: dict[str, tuple[Callable[[dict[str, Any]], None], st.SearchStrategy[dict[
             }
         ),
     ),
+    "snapshot": (
+        call_snapshot,
+        st.fixed_dictionaries(
+            {
+                "writes": st.lists(
+                    st.tuples(
+                        st.integers(0, 1 << 16),
+                        st.one_of(
+                            st.binary(min_size=1, max_size=8).map(bytes.hex),
+                            st.just(struct.pack("<d", math.nan).hex()),
+                            st.just(struct.pack("<d", math.inf).hex()),
+                        ),
+                    ),
+                    max_size=3,
+                ),
+                "flips": st.lists(st.integers(0, 1 << 20), max_size=3),
+                "keep": st.one_of(st.just(1 << 20), st.integers(0, 4096)),
+            }
+        ),
+    ),
+    "sidecar": (
+        call_sidecar,
+        st.fixed_dictionaries(
+            {
+                "edits": st.lists(
+                    st.tuples(st.sampled_from(SIDECAR_KEYS).map(list), sidecar_values()),
+                    max_size=3,
+                )
+            }
+        ),
+    ),
 }
 
 
@@ -265,6 +389,8 @@ def outcome(name: str, args: dict[str, Any]) -> str:
     try:
         call(args)
     except ALLOWED as err:
+        if name in FILE_CALLS and not isinstance(err, encircle.EncircleError):
+            raise
         if isinstance(err, encircle.InternalError):
             raise
         words = str(err).split()
@@ -331,6 +457,9 @@ def _save(name: str, kind: str, args: dict[str, Any]) -> None:
 def _decode(args: dict[str, Any]) -> dict[str, Any]:
     if "target" in args:
         args["target"] = tuple(args["target"])
+    for key in ("writes", "edits"):
+        if key in args:
+            args[key] = [tuple(item) for item in args[key]]
     return args
 
 
