@@ -63,6 +63,8 @@ __all__ = [
 
 MODES = ("residual", "direct")
 ACTIVATIONS = ("Tanh", "ReLU")
+#: How the policy reads the neighbour slots (:mod:`encircle.learning.encoders`).
+ENCODERS = ("flatten", "deepsets")
 
 
 @dataclass(frozen=True)
@@ -130,6 +132,11 @@ class PPOTable:
     #: Hidden layer widths of the actor and of the critic (separate networks).
     net_arch: list[int] = field(default_factory=lambda: [64, 64])
     activation: str = "Tanh"
+    #: How the policy reads the neighbour slots: "flatten" (one MLP input each) or "deepsets"
+    #: (one network per slot, summed: permutation-invariant; needs obs_normalization = false).
+    encoder: str = "flatten"
+    #: Features per neighbour of the "deepsets" encoder.
+    encoder_width: int = 64
 
     def __post_init__(self) -> None:
         for name in ("n_steps", "batch_size", "n_epochs"):
@@ -150,6 +157,8 @@ class PPOTable:
         if not self.net_arch or any(w < 1 for w in self.net_arch):
             raise ConfigError(f"ppo.net_arch = {self.net_arch!r} must be layer widths >= 1")
         _choice("ppo.activation", self.activation, ACTIVATIONS)
+        _choice("ppo.encoder", self.encoder, ENCODERS)
+        _at_least("ppo.encoder_width", self.encoder_width, 1)
 
 
 @dataclass(frozen=True)
@@ -230,6 +239,11 @@ class Experiment:
                 f"training seed(s) {sorted(held_out)} are among the evaluation seeds "
                 f"{first}..{first + self.evaluation.episodes - 1}: evaluation episodes must be "
                 "held out from training"
+            )
+        if self.ppo.encoder == "deepsets" and self.controller.obs_normalization:
+            raise ConfigError(
+                'ppo.encoder = "deepsets" reads each neighbour slot\'s mask as 0 or 1, which '
+                "controller.obs_normalization would rescale: set obs_normalization = false"
             )
         rollout = self.rollout
         if rollout % self.ppo.batch_size:

@@ -63,6 +63,12 @@ FORMAT_VERSION = 1
 CHUNK_ROWS = 256
 #: Activations a sidecar may name (classes of ``torch.nn``).
 ACTIVATIONS = ("Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid")
+#: SB3's ``features_extractor`` is the actor's ``pi_features_extractor`` under a second name
+#: when the extractors are not shared: its weights are stored once, under the actor's name
+#: (safetensors refuses tensors that share memory), and given both names when loaded.
+ALIASED = "features_extractor."
+#: The settings of a sidecar's ``encoder`` entry besides its name.
+ENCODER_KEYS = ("neighbours", "width")
 #: Largest ``policy.pth`` read from an SB3 zip [bytes] (the zip could claim anything).
 MAX_ZIP_WEIGHTS_BYTES = 1 << 30
 
@@ -139,7 +145,11 @@ class Policy:
 
         stem = Path(path).with_suffix("")
         weights = stem.with_suffix(".safetensors")
-        state = {k: v.detach().cpu().contiguous() for k, v in self.network.state_dict().items()}
+        state = {
+            k: v.detach().cpu().contiguous()
+            for k, v in self.network.state_dict().items()
+            if not k.startswith(ALIASED)
+        }
         data = save(state)
         meta = {
             **self.meta,
@@ -233,6 +243,9 @@ def load_policy(path: str | Path, *, trust: bool = False) -> Policy:
         )
     _check_weights(state, path)
     network = _build(meta["architecture"], sidecar)
+    if not network.share_features_extractor:
+        actor = "pi_" + ALIASED
+        state.update({k[3:]: v for k, v in state.items() if k.startswith(actor)})
     try:
         network.load_state_dict(state, strict=True)
     except (RuntimeError, ValueError) as err:
@@ -278,10 +291,12 @@ def _architecture(policy: Any) -> dict[str, Any]:
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
+    from encircle.learning.encoders import DeepSetsExtractor
+
     obs_space, action_space = policy.observation_space, policy.action_space
     rebuildable = (
         type(policy) is ActorCriticPolicy
-        and policy.features_extractor_class is FlattenExtractor
+        and policy.features_extractor_class in (FlattenExtractor, DeepSetsExtractor)
         and not policy.use_sde
         and not policy.squash_output
         and isinstance(obs_space, spaces.Box)
@@ -305,7 +320,19 @@ def _architecture(policy: Any) -> dict[str, Any]:
         "action_low": [float(x) for x in action_space.low],
         "action_high": [float(x) for x in action_space.high],
         "log_std_init": float(policy.log_std_init),
+        **_encoder(policy),
     }
+
+
+def _encoder(policy: Any) -> dict[str, Any]:
+    """The sidecar's ``encoder`` entry: absent for SB3's flatten extractor (so that sidecars
+    from before encoders existed read the same), else its name and settings."""
+    from encircle.learning.encoders import DeepSetsExtractor
+
+    if policy.features_extractor_class is not DeepSetsExtractor:
+        return {}
+    kwargs = policy.features_extractor_kwargs
+    return {"encoder": {"name": "deepsets", **{k: int(kwargs[k]) for k in ENCODER_KEYS}}}
 
 
 def _normalization(vec_normalize: Any) -> dict[str, Any] | None:
@@ -388,14 +415,32 @@ def _check_architecture(arch: Any, path: Path) -> None:
             and bounds(arch.get("action_low"), arch["action_dim"])
             and bounds(arch.get("action_high"), arch["action_dim"])
             and _finite(arch.get("log_std_init"))
+            and _valid_encoder(arch.get("encoder"), arch["obs_dim"])
         )
     if not ok:
         raise PolicyError(
             f'`{path}` has no valid "architecture": expected policy "ActorCriticPolicy", '
             'net_arch (a list of layer widths or {"pi": [...], "vf": [...]}), activation '
             f"(one of {', '.join(ACTIVATIONS)}), share_features_extractor, obs_dim, "
-            "action_dim, action_low, action_high and log_std_init"
+            "action_dim, action_low, action_high, log_std_init and optionally encoder "
+            '({"name": "deepsets", "neighbours": k, "width": w})'
         )
+
+
+def _valid_encoder(encoder: Any, obs_dim: int) -> bool:
+    """None (SB3's flatten extractor) or a DeepSets encoder's settings, its neighbour slots
+    fitting an observation of ``obs_dim`` numbers."""
+    from encircle.learning.encoders import HEAD, SLOT
+
+    return encoder is None or (
+        isinstance(encoder, dict)
+        and encoder.get("name") == "deepsets"
+        and set(encoder) == {"name", *ENCODER_KEYS}
+        and all(type(encoder[k]) is int for k in ENCODER_KEYS)
+        and 1 <= encoder["neighbours"] <= 64
+        and 1 <= encoder["width"] <= 65536
+        and obs_dim - SLOT * encoder["neighbours"] in (HEAD, HEAD + 2)
+    )
 
 
 def _check_normalization(norm: Any, obs_dim: int, path: Path) -> None:
@@ -443,8 +488,17 @@ def _build(arch: dict[str, Any], path: Path) -> Any:
             activation_fn=getattr(torch.nn, arch["activation"]),
             log_std_init=float(arch["log_std_init"]),
             share_features_extractor=arch["share_features_extractor"],
+            **_extractor_arguments(arch.get("encoder")),
             ortho_init=False,
         )
+
+
+def _extractor_arguments(encoder: dict[str, Any] | None) -> dict[str, Any]:
+    from encircle.learning.encoders import extractor
+
+    if encoder is None:
+        return extractor("flatten", 0, 0)
+    return extractor("deepsets", encoder["neighbours"], encoder["width"])
 
 
 def _zip_weights(path: Path) -> bytes:

@@ -46,6 +46,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from encircle import atomic
 from encircle.config import EnvConfig
 from encircle.exceptions import UnknownKeywordError
+from encircle.learning.encoders import extractor
 from encircle.learning.experiment import ControllerTable, EvaluationTable, Experiment, PPOTable
 from encircle.learning.policy import torch_threads
 
@@ -165,6 +166,10 @@ def ppo_arguments(experiment: Experiment) -> dict[str, Any]:
             "log_std_init": experiment.controller.initial_log_std,
             "net_arch": list(p.net_arch),
             "activation_fn": getattr(torch.nn, p.activation),
+            **extractor(p.encoder, experiment.env.neighbours, p.encoder_width),
+            # A DeepSets encoder has weights: the actor and the critic get one each, as they
+            # get separate layers (and the critic's warm-up must not move the actor's).
+            "share_features_extractor": p.encoder == "flatten",
         },
     }
 
@@ -410,7 +415,11 @@ class _CriticWarmup(BaseCallback):
 
 def actor_parameters(policy: Any) -> list[Any]:
     """The parameters of an SB3 actor-critic that only the actor uses."""
+    # A shared features extractor is the critic's too; the actor's own one is the actor's.
+    shared = policy.share_features_extractor
+    features = [] if shared else list(policy.pi_features_extractor.parameters())
     return [
+        *features,
         *policy.mlp_extractor.policy_net.parameters(),
         *policy.action_net.parameters(),
         policy.log_std,
