@@ -68,7 +68,7 @@ def test_deepsets_needs_raw_observations_and_a_known_name():
         training.experiment_of(
             "test", None, {"encoder": "deepsets", "obs_normalization": True, **SMALL}
         )
-    with pytest.raises(ConfigError, match="ppo.encoder"):
+    with pytest.raises(ConfigError, match=r"ppo\.encoder"):
         experiment.PPOTable(encoder="attention")
 
 
@@ -111,3 +111,39 @@ def test_critic_warmup_keeps_the_actors_own_encoder(tmp_path: Path):
     encoder_params = list(initial.pi_features_extractor.parameters())
     assert encoder_params and all(id(p) in actor for p in encoder_params)
     assert not any(id(p) in actor for p in initial.vf_features_extractor.parameters())
+
+
+def test_mixed_sizes_side_by_side_are_the_single_size_envs():
+    from encircle.sb3 import SIZE_SEED_STRIDE, EncircleVecEnv, MixedSizeVecEnv
+
+    mixed = MixedSizeVecEnv(2, [3, 5], max_time=5.0)
+    assert mixed.num_envs == 2 * 3 + 2 * 5
+    alone = [EncircleVecEnv(2, n_pursuers=n, max_time=5.0) for n in (3, 5)]
+    mixed.seed(7)
+    for i, env in enumerate(alone):
+        env.seed(7 + i * SIZE_SEED_STRIDE)
+    np.testing.assert_array_equal(mixed.reset(), np.concatenate([e.reset() for e in alone]))
+    rng = np.random.default_rng(0)
+    dones = 0
+    for _ in range(30):
+        actions = rng.uniform(-1, 1, (16, 1))
+        got = mixed.step(actions)
+        parts = [alone[0].step(actions[:6]), alone[1].step(actions[6:])]
+        for k in range(3):
+            np.testing.assert_array_equal(got[k], np.concatenate([p[k] for p in parts]))
+        assert len(got[3]) == 16
+        dones += int(got[2].sum())
+    assert dones > 0
+    with pytest.raises(ConfigError, match="sizes"):
+        MixedSizeVecEnv(2, [3, 3])
+    with pytest.raises(ConfigError, match="sizes"):
+        MixedSizeVecEnv(2, [3], n_pursuers=4)
+
+
+def test_training_over_sizes_counts_every_slot(tmp_path: Path):
+    exp = training.experiment_of("test", None, {"sizes": [2, 4], **SMALL})
+    assert exp.slots == 2 * (2 + 4) and exp.rollout == 32 * 12
+    model, _ = training.build(exp)
+    assert model.get_env().num_envs == 12
+    with pytest.raises(ConfigError, match=r"controller\.sizes"):
+        training.experiment_of("test", None, {"sizes": [0, 4], **SMALL})

@@ -20,6 +20,9 @@ are real and the slot's SB3 episode (its ``episode`` length counts the decisions
 ends with the pursuer's. An environment restarts only when none of its pursuers is alive and no
 join is pending.
 
+:class:`MixedSizeVecEnv` puts one ``EncircleVecEnv`` per swarm size side by side, so that one
+policy learns at several sizes in every rollout.
+
 ``state_dict()`` / ``load_state_dict(d)`` snapshot the batch mid-episode with the running
 returns and lengths of the ``episode`` infos, as :class:`encircle.BatchEnv` does; ``pickle``
 and ``copy.deepcopy`` keep the episodes (the render windows are not kept).
@@ -40,12 +43,36 @@ with needed("encircle.sb3"):
 from encircle.config import EnvConfig
 from encircle.envs.actions import real_actions
 from encircle.envs.engine import EngineFront, check_render_mode, engine_snapshot
-from encircle.exceptions import ShapeError, SnapshotError
+from encircle.exceptions import ConfigError, ShapeError, SnapshotError
 
-__all__ = ["EncircleVecEnv"]
+__all__ = ["EncircleVecEnv", "MixedSizeVecEnv"]
+
+#: Seed offset between the sizes of a :class:`MixedSizeVecEnv` (2^40: far above any evaluation
+#: seed, so a training stream is never an evaluation episode's).
+SIZE_SEED_STRIDE = 1 << 40
 
 
-class EncircleVecEnv(VecEnv, EngineFront):
+class _OneObject(VecEnv):
+    """SB3's per-slot attribute and method access for a VecEnv whose slots are one object:
+    every slot answers with the object's attribute or method."""
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *args: Any, indices: VecEnvIndices = None, **kwargs: Any
+    ) -> list[Any]:
+        result = getattr(self, method_name)(*args, **kwargs)
+        return [result] * len(self._get_indices(indices))
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+
+class EncircleVecEnv(_OneObject, EngineFront):
     """``EncircleVecEnv(num_envs, config=None, *, render_mode=None, threads=None, **changes)``:
     an :class:`encircle.EnvConfig` and its keywords, as for ``encircle_v1.parallel_env``;
     ``threads`` as for :class:`encircle.BatchEnv`. Autoreset is always same-step (as SB3
@@ -186,20 +213,72 @@ class EncircleVecEnv(VecEnv, EngineFront):
             alive=np.array(self._core.active(env)),
         )
 
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        return [getattr(self, attr_name)] * len(self._get_indices(indices))
 
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        setattr(self, attr_name, value)
+class MixedSizeVecEnv(_OneObject):
+    """``MixedSizeVecEnv(num_envs, sizes, config=None, *, threads=None, **changes)``: for each
+    swarm size n in ``sizes`` an :class:`EncircleVecEnv` of ``num_envs`` environments of n
+    pursuers (the other keywords shared), their slots side by side in that order, so one
+    policy learns at every size in each rollout. The observation does not depend on n (k
+    neighbour slots), so every slot has the same spaces. Part i is seeded with
+    ``seed + i * SIZE_SEED_STRIDE``.
 
-    def env_method(
-        self, method_name: str, *args: Any, indices: VecEnvIndices = None, **kwargs: Any
-    ) -> list[Any]:
-        result = getattr(self, method_name)(*args, **kwargs)
-        return [result] * len(self._get_indices(indices))
+    Why side by side rather than n drawn per episode in ``max_num_agents`` slots with the absent
+    ones masked: no slot is ever absent, so no rollout sample, observation or gradient has to be
+    masked out, and no simulation or inference is spent on padding; the mix of sizes in a
+    rollout is fixed (by ``sizes`` and ``num_envs``) instead of random."""
 
-    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        return [False] * len(self._get_indices(indices))
+    def __init__(
+        self,
+        num_envs: int,
+        sizes: Sequence[int],
+        config: EnvConfig | None = None,
+        *,
+        threads: int | None = None,
+        **changes: Any,
+    ) -> None:
+        sizes = list(sizes)
+        if not sizes or len(set(sizes)) < len(sizes) or "n_pursuers" in changes:
+            raise ConfigError(
+                f"MixedSizeVecEnv: sizes = {sizes!r} must be distinct swarm sizes, at least "
+                "one, given instead of n_pursuers"
+            )
+        self.parts = [
+            EncircleVecEnv(num_envs, config, threads=threads, n_pursuers=n, **changes)
+            for n in sizes
+        ]
+        self._bounds = np.cumsum([0, *(part.num_envs for part in self.parts)])
+        self.render_mode = None  # read by VecEnv.__init__
+        first = self.parts[0]
+        super().__init__(int(self._bounds[-1]), first.observation_space, first.action_space)
+
+    def reset(self) -> np.ndarray:
+        seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
+        self._reset_seeds()
+        for i, part in enumerate(self.parts):
+            part.seed(None if seed is None else seed + i * SIZE_SEED_STRIDE)
+        return np.concatenate([part.reset() for part in self.parts])
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = real_actions(actions, "MixedSizeVecEnv.step() actions").reshape(-1)
+        if actions.size != self.num_envs:
+            raise ShapeError(
+                f"MixedSizeVecEnv.step() needs {self.num_envs} actions (one per slot); got "
+                f"{actions.size}"
+            )
+        for part, start, end in zip(self.parts, self._bounds, self._bounds[1:], strict=False):
+            part.step_async(actions[start:end])
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        results = [part.step_wait() for part in self.parts]
+        obs, rewards, dones = (np.concatenate([r[i] for r in results]) for i in range(3))
+        return obs, rewards, dones, [info for r in results for info in r[3]]
+
+    def close(self) -> None:
+        for part in self.parts:
+            part.close()
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [frame for part in self.parts for frame in part.get_images()]
 
 
 def _is_count(value: object) -> bool:

@@ -76,6 +76,10 @@ class ControllerTable:
     mode: str = "residual"
     #: Environments simulated together; each of their n pursuers is one PPO slot.
     num_envs: int = 64
+    #: Swarm sizes trained side by side (encircle.sb3.MixedSizeVecEnv: num_envs environments
+    #: of each size in every rollout); empty: env.n_pursuers alone. The periodic evaluation
+    #: stays at env.n_pursuers.
+    sizes: list[int] = field(default_factory=list)
     #: Normalise observations with running mean and variance (SB3 VecNormalize); the
     #: statistics are saved with the policy and applied when it is evaluated.
     obs_normalization: bool = False
@@ -93,6 +97,12 @@ class ControllerTable:
     def __post_init__(self) -> None:
         _choice("controller.mode", self.mode, MODES)
         _at_least("controller.num_envs", self.num_envs, 1)
+        if any(type(n) is not int or n < 1 for n in self.sizes) or len(set(self.sizes)) < len(
+            self.sizes
+        ):
+            raise ConfigError(
+                f"controller.sizes = {self.sizes!r} must be distinct swarm sizes >= 1"
+            )
         _at_least("controller.critic_warmup", self.critic_warmup, 0)
         _at_least("controller.residual_ramp", self.residual_ramp, 0)
         if self.residual_ramp and self.mode != "residual":
@@ -254,8 +264,9 @@ class Experiment:
 
     @property
     def slots(self) -> int:
-        """PPO slots: environments times pursuers."""
-        return self.controller.num_envs * self.env.resolved_scenario.n_pursuers
+        """PPO slots: environments times pursuers (summed over ``controller.sizes``)."""
+        pursuers = sum(self.controller.sizes) or self.env.resolved_scenario.n_pursuers
+        return self.controller.num_envs * pursuers
 
     @property
     def rollout(self) -> int:

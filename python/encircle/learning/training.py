@@ -108,11 +108,15 @@ def build(
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from encircle.sb3 import EncircleVecEnv
+    from encircle.sb3 import EncircleVecEnv, MixedSizeVecEnv
 
     exp = experiment_of("training.build", experiment, keywords)
     c, p = exp.controller, exp.ppo
-    env: Any = EnvTimer(EncircleVecEnv(c.num_envs, exp.env, threads=exp.env_threads))
+    if c.sizes:
+        base = MixedSizeVecEnv(c.num_envs, c.sizes, exp.env, threads=exp.env_threads)
+    else:
+        base = EncircleVecEnv(c.num_envs, exp.env, threads=exp.env_threads)
+    env: Any = EnvTimer(base)
     env = VecMonitor(env)
     if c.residual_ramp:
         env = ResidualRamp(env, c.residual_ramp)
