@@ -7,7 +7,8 @@
 #![no_main]
 
 use encircle_core::scenario::Scenario;
-use encircle_core::trajectory::{simulate, steps_for, SimOptions};
+use encircle_core::kinematics::steps_for;
+use encircle_core::trajectory::{simulate, SimOptions};
 use libfuzzer_sys::fuzz_target;
 
 /// Pursuer-steps simulated per input: enough to reach the law, the neighbour search and the

@@ -13,9 +13,11 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::choice::choice_enum;
 use crate::control::{ControlMode, ResidualBase};
 use crate::error::{require_positive, EncircleError, Result};
-use crate::guidance::{GuidanceParams, LawKind};
+use crate::guidance::GuidanceParams;
+use crate::laws::LawKind;
 use crate::obstacles::ObstacleSpec;
 use crate::reward::RewardWeights;
 use crate::safety::{FilterKind, SafetyFilter};
@@ -27,115 +29,47 @@ use crate::target_motion::TargetMotion;
 /// Most neighbours an observation can list.
 pub const MAX_NEIGHBOURS: usize = 16;
 
-/// What happens to pursuers that collide.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub enum CollisionPolicy {
-    /// The colliding pursuers are terminated and leave the simulation; the others go on.
-    #[default]
-    #[serde(rename = "terminate")]
-    Terminate,
-    /// Any collision terminates every pursuer of the environment.
-    #[serde(rename = "end")]
-    EndEpisode,
-    /// Collisions are only penalised.
-    #[serde(rename = "penalize")]
-    Penalize,
-}
-
-impl CollisionPolicy {
-    /// Accepted names, in the order of the variants.
-    pub const NAMES: [&'static str; 3] = ["terminate", "end", "penalize"];
-
-    /// Parses `"terminate"`, `"end"` or `"penalize"`.
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "terminate" => Ok(Self::Terminate),
-            "end" => Ok(Self::EndEpisode),
-            "penalize" => Ok(Self::Penalize),
-            _ => Err(EncircleError::UnknownOption {
-                what: "on_collision".into(),
-                value: name.into(),
-                allowed: Self::NAMES.join(", "),
-            }),
-        }
-    }
-
-    /// The policy's name as [`CollisionPolicy::parse`] reads it.
-    pub fn name(self) -> &'static str {
-        Self::NAMES[self as usize]
+choice_enum! {
+    /// What happens to pursuers that collide.
+    #[derive(Default)]
+    pub enum CollisionPolicy as "on_collision" {
+        /// The colliding pursuers are terminated and leave the simulation; the others go on.
+        #[default]
+        Terminate = "terminate",
+        /// Any collision terminates every pursuer of the environment.
+        EndEpisode = "end",
+        /// Collisions are only penalised.
+        Penalize = "penalize",
     }
 }
 
-/// Which per-pursuer metrics the engine keeps during an episode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub enum MetricsMode {
-    /// Everything an [`crate::metrics::EpisodeSummary`] reports: collisions and separation,
-    /// effort, saturation, repulsion, reversals, chattering, enclosing, the safety filter's
-    /// interventions. The default, and what evaluation and the CLI use.
-    #[default]
-    #[serde(rename = "full")]
-    Full,
-    /// Only what training needs: collisions (their times) and the closest approach of every
-    /// pair, which the step outputs and rewards carry anyway. The rest of the per-step
-    /// bookkeeping is skipped, so an episode summary cannot be asked for. The default of
-    /// `encircle train`.
-    #[serde(rename = "light")]
-    Light,
-}
-
-impl MetricsMode {
-    /// Accepted names, in the order of the variants.
-    pub const NAMES: [&'static str; 2] = ["full", "light"];
-
-    /// Parses `"full"` or `"light"`.
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "full" => Ok(Self::Full),
-            "light" => Ok(Self::Light),
-            _ => Err(EncircleError::UnknownOption {
-                what: "metrics".into(),
-                value: name.into(),
-                allowed: Self::NAMES.join(", "),
-            }),
-        }
-    }
-
-    /// The mode's name as [`MetricsMode::parse`] reads it.
-    pub fn name(self) -> &'static str {
-        Self::NAMES[self as usize]
+choice_enum! {
+    /// Which per-pursuer metrics the engine keeps during an episode.
+    #[derive(Default)]
+    pub enum MetricsMode as "metrics" {
+        /// Everything an [`crate::metrics::EpisodeSummary`] reports: collisions and
+        /// separation, effort, saturation, repulsion, reversals, chattering, enclosing, the
+        /// safety filter's interventions. The default, and what evaluation and the CLI use.
+        #[default]
+        Full = "full",
+        /// Only what training needs: collisions (their times) and the closest approach of
+        /// every pair, which the step outputs and rewards carry anyway. The rest of the
+        /// per-step bookkeeping is skipped, so an episode summary cannot be asked for. The
+        /// default of `encircle train`.
+        Light = "light",
     }
 }
 
-/// When finished environments start their next episode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum AutoReset {
-    /// In the step that finished them; the last observation goes to the `final_obs` output.
-    #[default]
-    SameStep,
-    /// Only when the environment is reset by the caller.
-    Disabled,
-}
-
-impl AutoReset {
-    /// Accepted names, in the order of the variants.
-    pub const NAMES: [&'static str; 2] = ["same-step", "disabled"];
-
-    /// Parses `"same-step"` or `"disabled"`.
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "same-step" => Ok(Self::SameStep),
-            "disabled" => Ok(Self::Disabled),
-            _ => Err(EncircleError::UnknownOption {
-                what: "autoreset_mode".into(),
-                value: name.into(),
-                allowed: Self::NAMES.join(", "),
-            }),
-        }
-    }
-
-    /// The mode's name as [`AutoReset::parse`] reads it.
-    pub fn name(self) -> &'static str {
-        Self::NAMES[self as usize]
+choice_enum! {
+    /// When finished environments start their next episode.
+    #[derive(Default)]
+    pub enum AutoReset as "autoreset_mode" {
+        /// In the step that finished them; the last observation goes to the `final_obs`
+        /// output.
+        #[default]
+        SameStep = "same-step",
+        /// Only when the environment is reset by the caller.
+        Disabled = "disabled",
     }
 }
 
@@ -166,98 +100,215 @@ impl Default for ControlSpec {
     }
 }
 
-/// The RL environment's configuration. Field names are the public keyword names of
-/// `encircle.EnvConfig` and `encircle_v1.parallel_env`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct EnvConfig {
+/// Declares [`EnvConfig`], its [`Default`] and [`FIELDS`] from one table: per field its Rust
+/// docs and serde attributes, `name: type = default;`, then its unit, [`Group`],
+/// [`ValueKind`], [`Choices`] and one-line meaning. It also defines `for_each_env_field!`,
+/// which hands the table's names to a callback macro (the binding's getters); `$d` is a `$`
+/// token, so that the inner macro can have its own metavariables.
+macro_rules! env_fields {
+    ($d:tt $(
+        $(#[$meta:meta])*
+        $name:ident: $ty:ty = $default:expr;
+            $unit:literal, $group:ident, $kind:ident, $choices:expr,
+            $doc:literal;
+    )+) => {
+        /// The RL environment's configuration. Field names are the public keyword names of
+        /// `encircle.EnvConfig` and `encircle_v1.parallel_env`.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[serde(default, deny_unknown_fields)]
+        pub struct EnvConfig {
+            $( $(#[$meta])* pub $name: $ty, )+
+        }
+
+        impl Default for EnvConfig {
+            fn default() -> Self {
+                Self { $( $name: $default, )+ }
+            }
+        }
+
+        /// Every field of [`EnvConfig`] with its unit, group, value type, choices and meaning,
+        /// in declaration order, for generated documentation and the Python side. The
+        /// defaults come from [`EnvConfig::default`].
+        pub const FIELDS: [Field; [$(stringify!($name)),+].len()] = [$(
+            Field {
+                name: stringify!($name),
+                unit: $unit,
+                group: Group::$group,
+                kind: ValueKind::$kind,
+                choices: $choices,
+                doc: $doc,
+            },
+        )+];
+
+        /// Calls `$callback! { name, "meaning"; ... }` with every field of [`EnvConfig`],
+        /// in declaration order.
+        #[macro_export]
+        macro_rules! for_each_env_field {
+            ($d callback:ident) => {
+                $d callback! { $( $name, $doc; )+ }
+            };
+        }
+    };
+}
+
+env_fields! {
+    $
     /// Where episodes start. Default the built-in `random-annulus`. Serialised as the name of
     /// an unchanged built-in scenario, else as the whole scenario table.
     #[serde(with = "scenario_serde")]
-    pub scenario: Scenario,
+    // A built-in name always parses.
+    scenario: Scenario = Scenario::builtin("random-annulus").expect("built-in scenario");
+        "", Scenario, Str, Choices::Any,
+        "where episodes start: a built-in name, a TOML path or a Scenario";
     /// Number of pursuers n. Default `None`: the scenario's.
-    pub n_pursuers: Option<usize>,
+    n_pursuers: Option<usize> = None;
+        "", Scenario, Int, Choices::Any,
+        "number of pursuers n; None = the scenario's";
     /// Control mode of each pursuer. Default `"residual"` for all.
-    pub control: ControlSpec,
+    control: ControlSpec = ControlSpec::default();
+        "", Control, Object, Choices::Names(&ControlMode::NAMES),
+        "\"residual\" (law + action), \"direct\" or \"analytic\" (actions ignored), or a list with one per pursuer";
     /// Guidance parameters. Default `None`: the scenario's.
-    pub params: Option<GuidanceParams>,
+    params: Option<GuidanceParams> = None;
+        "", Law, Object, Choices::Any,
+        "GuidanceParams of the law; None = the scenario's";
     /// The guidance law. Default [`LawKind::SlidingMode`], the paper's.
-    pub law: LawKind,
+    law: LawKind = LawKind::SlidingMode;
+        "", Law, Str, Choices::Names(&LawKind::NAMES),
+        "the analytic law: \"sliding-mode\" (the paper's), \"no-avoidance\" (its repulsion off), \"remedied\" (the remedies of GuidanceParams.remedied() on) or \"circular-formation\"";
     /// Scale of a residual action [m/s^2]: action 1 adds this much. Default 10.
-    pub residual_scale: f64,
+    residual_scale: f64 = 10.0;
+        "m/s^2", Control, Float, Choices::Any,
+        "a residual action of 1 adds this much acceleration";
     /// What a residual is added to: the law's saturated command or its demand. Default
     /// [`ResidualBase::Saturated`].
-    pub residual_base: ResidualBase,
+    residual_base: ResidualBase = ResidualBase::Saturated;
+        "", Control, Str, Choices::Names(&ResidualBase::NAMES),
+        "a residual is added to the law's \"saturated\" command or to its \"demand\"";
     /// Interval between learned decisions [s], a whole multiple of `dt`. Default 0.25.
-    pub decision_dt: f64,
+    decision_dt: f64 = 0.25;
+        "s", Episode, Float, Choices::Any,
+        "interval between learned decisions, a whole multiple of dt";
     /// Physics step [s]. Default `None`: the scenario's (0.01 for the built-ins).
-    pub dt: Option<f64>,
+    dt: Option<f64> = None;
+        "s", Scenario, Float, Choices::Any,
+        "physics step; None = the scenario's";
     /// Episode length [s] before truncation, a whole multiple of `decision_dt`. Default 120.
-    pub max_time: f64,
+    max_time: f64 = 120.0;
+        "s", Episode, Float, Choices::Any,
+        "episode length before truncation, a whole multiple of decision_dt";
     /// Pairs closer than this collide [m] (closest approach inside a step). Default 5.
-    pub collision_radius: f64,
+    collision_radius: f64 = 5.0;
+        "m", Episode, Float, Choices::Any,
+        "pairs closer than this collide (closest approach inside a step)";
     /// |e_i| below this counts as enclosed [m]. Default 2 (2% of r_d).
-    pub enclose_tolerance: f64,
+    enclose_tolerance: f64 = 2.0;
+        "m", Episode, Float, Choices::Any,
+        "|e_i| below this counts as enclosed";
     /// Nearest pursuers listed in each observation, k <= 16. Default 4.
-    pub neighbours: usize,
+    neighbours: usize = 4;
+        "", Observation, Int, Choices::Any,
+        "nearest pursuers listed in each observation (at most 16)";
     /// Weight of the range reward term. Default 1.
-    pub range_weight: f64,
+    range_weight: f64 = 1.0;
+        "", Reward, Float, Choices::Any,
+        "weight of the range reward term";
     /// Penalty of a collision. Default 50.
-    pub collision_penalty: f64,
+    collision_penalty: f64 = 50.0;
+        "", Reward, Float, Choices::Any,
+        "penalty of a collision";
     /// Weight of the effort term, mean (a / a_max)^2. Default 0.1.
-    pub effort_weight: f64,
+    effort_weight: f64 = 0.1;
+        "", Reward, Float, Choices::Any,
+        "weight of the effort term, mean (a / a_max)^2";
     /// Weight of the near-miss term. Default 0 (off).
-    pub proximity_weight: f64,
+    proximity_weight: f64 = 0.0;
+        "", Reward, Float, Choices::Any,
+        "weight of the near-miss term max(0, 1 - d / proximity_radius)^2";
     /// Distance below which the near-miss term grows [m], at most the sensing range r_s.
     /// Default 20.
-    pub proximity_radius: f64,
+    proximity_radius: f64 = 20.0;
+        "m", Reward, Float, Choices::Any,
+        "distance below which the near-miss term grows";
     /// What a collision does. Default [`CollisionPolicy::Terminate`].
-    pub on_collision: CollisionPolicy,
+    on_collision: CollisionPolicy = CollisionPolicy::Terminate;
+        "", Episode, Str, Choices::Names(&CollisionPolicy::NAMES),
+        "\"terminate\" the colliding pursuers, \"end\" the episode, or \"penalize\" only";
     /// The decentralised safety filter applied after the control mode ([`crate::safety`]):
     /// `None` (written `"none"`) = off, or its kind. Default `None`.
     #[serde(with = "filter_serde")]
-    pub safety_filter: Option<FilterKind>,
+    safety_filter: Option<FilterKind> = None;
+        "", Filter, Str, Choices::NoneOr(&FilterKind::NAMES),
+        "safety filter after the control mode: None/\"none\" (off), \"reciprocal\" or \"worst-case\"";
     /// Neighbours farther than this are ignored by the safety filter [m]. Default `None`: the
     /// law's sensing range r_s.
-    pub filter_range: Option<f64>,
+    filter_range: Option<f64> = None;
+        "m", Filter, Float, Choices::Any,
+        "the safety filter ignores neighbours farther than this; None = the law's r_s";
     /// Distance the safety filter's escape must keep [m]. Default `None`: `collision_radius`.
-    pub filter_margin: Option<f64>,
+    filter_margin: Option<f64> = None;
+        "m", Filter, Float, Choices::Any,
+        "distance the safety filter's escape must keep; None = collision_radius";
     /// Class-K gain gamma of the safety filter's condition h' >= -gamma h [1/s]. Default that
     /// of [`SafetyFilter::default`], 2.
-    pub filter_gain: f64,
+    filter_gain: f64 = SafetyFilter::default().gain;
+        "1/s", Filter, Float, Choices::Any,
+        "gain gamma of the safety filter's condition h' >= -gamma h";
     /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
-    pub metrics: MetricsMode,
+    metrics: MetricsMode = MetricsMode::Full;
+        "", Episode, Str, Choices::Names(&MetricsMode::NAMES),
+        "\"full\" (every episode metric) or \"light\" (collisions and separation only; no summary)";
     /// How the target moves ([`crate::target_motion`]; speeds in units of the pursuers' v).
     /// Default `None`: the scenario's (the built-ins' targets are stationary but for
     /// `moving-target` and `evasive-target`).
-    pub target_motion: Option<TargetMotion>,
+    target_motion: Option<TargetMotion> = None;
+        "", World, Object, Choices::Any,
+        "how the target moves: None = the scenario's, or a table {kind = \"constant-velocity\", speed, heading [rad]} | {kind = \"waypoints\", speed, points [m], cyclic} | {kind = \"evasive\", speed, turn_rate [rad/s]}; speed in units of the pursuers' v";
     /// Whether the law knows the target's velocity: the target feed-forward of
     /// [`crate::guidance`], a documented departure from the paper. Default false.
-    pub target_feedforward: bool,
+    target_feedforward: bool = false;
+        "", World, Bool, Choices::Any,
+        "the law knows the target's velocity (feed-forward, a departure from the paper; docs/moving-target.md)";
     /// Whether each observation ends with the target's velocity in the pursuer's frame,
     /// divided by v (2 more entries). Default false.
-    pub observe_target_velocity: bool,
+    observe_target_velocity: bool = false;
+        "", Observation, Bool, Choices::Any,
+        "observations end with the target's velocity in the pursuer's frame / v (2 entries)";
     /// Dynamic obstacles ([`crate::obstacles`]): `{count, radius [m], speed [v], motion}`
     /// drawn at each reset or `{list = [...]}`. Default `None`: the scenario's (the built-ins
     /// have none, but `obstacles`).
-    pub obstacles: Option<ObstacleSpec>,
+    obstacles: Option<ObstacleSpec> = None;
+        "", World, Object, Choices::Any,
+        "moving discs: {count, radius [m], speed [v], motion = \"line\" | \"circle\"} drawn at each reset, or {list = [{radius, x, y, vx, vy} | {radius, cx, cy, orbit_radius, angular_speed, phase}]}; None = the scenario's";
     /// Pursuers joining and leaving mid-episode ([`crate::schedule`]): a list of events
     /// `{time [s], join = k | leave = k | leave = [indices]}`. Default `None`: the
     /// scenario's (none for the built-ins but `join-leave`); `[]` is none.
-    pub schedule: Option<Vec<Event>>,
+    schedule: Option<Vec<Event>> = None;
+        "s", World, Object, Choices::Any,
+        "pursuers joining and leaving: a list of {time, join = k | leave = k | leave = [indices]}; None = the scenario's";
     /// Standard deviation of the Gaussian noise on every sensed range (neighbours, target)
     /// [m], >= 0 ([`crate::sensing`]). Default 0 (exact).
-    pub sensing_range_std: f64,
+    sensing_range_std: f64 = 0.0;
+        "m", Perturbation, Float, Choices::Any,
+        "std of the Gaussian noise on each sensed range (neighbours, target); 0 = exact";
     /// Standard deviation of the Gaussian noise on every sensed bearing [rad], >= 0. Default 0.
-    pub sensing_bearing_std: f64,
+    sensing_bearing_std: f64 = 0.0;
+        "rad", Perturbation, Float, Choices::Any,
+        "std of the Gaussian noise on each sensed bearing (neighbours, target); 0 = exact";
     /// Probability that one measurement (a neighbour, the target) is lost in a physics step,
     /// in [0, 1]. Default 0.
-    pub sensing_dropout: f64,
+    sensing_dropout: f64 = 0.0;
+        "", Perturbation, Float, Choices::Any,
+        "probability that one measurement (a neighbour, the target) is lost in a physics step";
     /// Age of the measurements [physics steps]. Default 0.
-    pub sensing_delay: usize,
+    sensing_delay: usize = 0;
+        "steps", Perturbation, Int, Choices::Any,
+        "age of the neighbour and target measurements in physics steps; own state is current";
     /// Time constant of the first-order actuator lag on the lateral acceleration [s], >= 0
     /// ([`crate::actuator`]). Default 0: the paper's instantaneous actuator.
-    pub actuator_tau: f64,
+    actuator_tau: f64 = 0.0;
+        "s", Perturbation, Float, Choices::Any,
+        "time constant of the first-order lag on the lateral acceleration; 0 = instantaneous";
 }
 
 /// What part of an episode a field sets: the group of each [`FIELDS`] entry, so that a front
@@ -379,326 +430,6 @@ pub fn group_fields(group: Group) -> impl Iterator<Item = &'static str> {
         .iter()
         .filter(move |f| f.group == group)
         .map(|f| f.name)
-}
-
-/// Every field of [`EnvConfig`] with its unit, group, value type, choices and meaning, in
-/// declaration order, for generated documentation and the Python side. The defaults come
-/// from [`EnvConfig::default`].
-pub const FIELDS: [Field; 34] = [
-    Field {
-        name: "scenario",
-        unit: "",
-        group: Group::Scenario,
-        kind: ValueKind::Str,
-        choices: Choices::Any,
-        doc: "where episodes start: a built-in name, a TOML path or a Scenario",
-    },
-    Field {
-        name: "n_pursuers",
-        unit: "",
-        group: Group::Scenario,
-        kind: ValueKind::Int,
-        choices: Choices::Any,
-        doc: "number of pursuers n; None = the scenario's",
-    },
-    Field {
-        name: "control",
-        unit: "",
-        group: Group::Control,
-        kind: ValueKind::Object,
-        choices: Choices::Names(&ControlMode::NAMES),
-        doc: "\"residual\" (law + action), \"direct\" or \"analytic\" (actions ignored), or a list with one per pursuer",
-    },
-    Field {
-        name: "params",
-        unit: "",
-        group: Group::Law,
-        kind: ValueKind::Object,
-        choices: Choices::Any,
-        doc: "GuidanceParams of the law; None = the scenario's",
-    },
-    Field {
-        name: "law",
-        unit: "",
-        group: Group::Law,
-        kind: ValueKind::Str,
-        choices: Choices::Names(&LawKind::NAMES),
-        doc: "the analytic law: \"sliding-mode\" (the paper's), \"no-avoidance\" (its repulsion off), \"remedied\" (the remedies of GuidanceParams.remedied() on) or \"circular-formation\"",
-    },
-    Field {
-        name: "residual_scale",
-        unit: "m/s^2",
-        group: Group::Control,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "a residual action of 1 adds this much acceleration",
-    },
-    Field {
-        name: "residual_base",
-        unit: "",
-        group: Group::Control,
-        kind: ValueKind::Str,
-        choices: Choices::Names(&ResidualBase::NAMES),
-        doc: "a residual is added to the law's \"saturated\" command or to its \"demand\"",
-    },
-    Field {
-        name: "decision_dt",
-        unit: "s",
-        group: Group::Episode,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "interval between learned decisions, a whole multiple of dt",
-    },
-    Field {
-        name: "dt",
-        unit: "s",
-        group: Group::Scenario,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "physics step; None = the scenario's",
-    },
-    Field {
-        name: "max_time",
-        unit: "s",
-        group: Group::Episode,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "episode length before truncation, a whole multiple of decision_dt",
-    },
-    Field {
-        name: "collision_radius",
-        unit: "m",
-        group: Group::Episode,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "pairs closer than this collide (closest approach inside a step)",
-    },
-    Field {
-        name: "enclose_tolerance",
-        unit: "m",
-        group: Group::Episode,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "|e_i| below this counts as enclosed",
-    },
-    Field {
-        name: "neighbours",
-        unit: "",
-        group: Group::Observation,
-        kind: ValueKind::Int,
-        choices: Choices::Any,
-        doc: "nearest pursuers listed in each observation (at most 16)",
-    },
-    Field {
-        name: "range_weight",
-        unit: "",
-        group: Group::Reward,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "weight of the range reward term",
-    },
-    Field {
-        name: "collision_penalty",
-        unit: "",
-        group: Group::Reward,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "penalty of a collision",
-    },
-    Field {
-        name: "effort_weight",
-        unit: "",
-        group: Group::Reward,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "weight of the effort term, mean (a / a_max)^2",
-    },
-    Field {
-        name: "proximity_weight",
-        unit: "",
-        group: Group::Reward,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "weight of the near-miss term max(0, 1 - d / proximity_radius)^2",
-    },
-    Field {
-        name: "proximity_radius",
-        unit: "m",
-        group: Group::Reward,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "distance below which the near-miss term grows",
-    },
-    Field {
-        name: "on_collision",
-        unit: "",
-        group: Group::Episode,
-        kind: ValueKind::Str,
-        choices: Choices::Names(&CollisionPolicy::NAMES),
-        doc: "\"terminate\" the colliding pursuers, \"end\" the episode, or \"penalize\" only",
-    },
-    Field {
-        name: "safety_filter",
-        unit: "",
-        group: Group::Filter,
-        kind: ValueKind::Str,
-        choices: Choices::NoneOr(&FilterKind::NAMES),
-        doc: "safety filter after the control mode: None/\"none\" (off), \"reciprocal\" or \"worst-case\"",
-    },
-    Field {
-        name: "filter_range",
-        unit: "m",
-        group: Group::Filter,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "the safety filter ignores neighbours farther than this; None = the law's r_s",
-    },
-    Field {
-        name: "filter_margin",
-        unit: "m",
-        group: Group::Filter,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "distance the safety filter's escape must keep; None = collision_radius",
-    },
-    Field {
-        name: "filter_gain",
-        unit: "1/s",
-        group: Group::Filter,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "gain gamma of the safety filter's condition h' >= -gamma h",
-    },
-    Field {
-        name: "metrics",
-        unit: "",
-        group: Group::Episode,
-        kind: ValueKind::Str,
-        choices: Choices::Names(&MetricsMode::NAMES),
-        doc: "\"full\" (every episode metric) or \"light\" (collisions and separation only; no summary)",
-    },
-    Field {
-        name: "target_motion",
-        unit: "",
-        group: Group::World,
-        kind: ValueKind::Object,
-        choices: Choices::Any,
-        doc: "how the target moves: None = the scenario's, or a table {kind = \"constant-velocity\", speed, heading [rad]} | {kind = \"waypoints\", speed, points [m], cyclic} | {kind = \"evasive\", speed, turn_rate [rad/s]}; speed in units of the pursuers' v",
-    },
-    Field {
-        name: "target_feedforward",
-        unit: "",
-        group: Group::World,
-        kind: ValueKind::Bool,
-        choices: Choices::Any,
-        doc: "the law knows the target's velocity (feed-forward, a departure from the paper; docs/moving-target.md)",
-    },
-    Field {
-        name: "observe_target_velocity",
-        unit: "",
-        group: Group::Observation,
-        kind: ValueKind::Bool,
-        choices: Choices::Any,
-        doc: "observations end with the target's velocity in the pursuer's frame / v (2 entries)",
-    },
-    Field {
-        name: "obstacles",
-        unit: "",
-        group: Group::World,
-        kind: ValueKind::Object,
-        choices: Choices::Any,
-        doc: "moving discs: {count, radius [m], speed [v], motion = \"line\" | \"circle\"} drawn at each reset, or {list = [{radius, x, y, vx, vy} | {radius, cx, cy, orbit_radius, angular_speed, phase}]}; None = the scenario's",
-    },
-    Field {
-        name: "schedule",
-        unit: "s",
-        group: Group::World,
-        kind: ValueKind::Object,
-        choices: Choices::Any,
-        doc: "pursuers joining and leaving: a list of {time, join = k | leave = k | leave = [indices]}; None = the scenario's",
-    },
-    Field {
-        name: "sensing_range_std",
-        unit: "m",
-        group: Group::Perturbation,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "std of the Gaussian noise on each sensed range (neighbours, target); 0 = exact",
-    },
-    Field {
-        name: "sensing_bearing_std",
-        unit: "rad",
-        group: Group::Perturbation,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "std of the Gaussian noise on each sensed bearing (neighbours, target); 0 = exact",
-    },
-    Field {
-        name: "sensing_dropout",
-        unit: "",
-        group: Group::Perturbation,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "probability that one measurement (a neighbour, the target) is lost in a physics step",
-    },
-    Field {
-        name: "sensing_delay",
-        unit: "steps",
-        group: Group::Perturbation,
-        kind: ValueKind::Int,
-        choices: Choices::Any,
-        doc: "age of the neighbour and target measurements in physics steps; own state is current",
-    },
-    Field {
-        name: "actuator_tau",
-        unit: "s",
-        group: Group::Perturbation,
-        kind: ValueKind::Float,
-        choices: Choices::Any,
-        doc: "time constant of the first-order lag on the lateral acceleration; 0 = instantaneous",
-    },
-];
-
-impl Default for EnvConfig {
-    fn default() -> Self {
-        Self {
-            // A built-in name always parses.
-            scenario: Scenario::builtin("random-annulus").expect("built-in scenario"),
-            n_pursuers: None,
-            control: ControlSpec::default(),
-            params: None,
-            law: LawKind::SlidingMode,
-            residual_scale: 10.0,
-            residual_base: ResidualBase::Saturated,
-            decision_dt: 0.25,
-            dt: None,
-            max_time: 120.0,
-            collision_radius: 5.0,
-            enclose_tolerance: 2.0,
-            neighbours: 4,
-            range_weight: 1.0,
-            collision_penalty: 50.0,
-            effort_weight: 0.1,
-            proximity_weight: 0.0,
-            proximity_radius: 20.0,
-            on_collision: CollisionPolicy::Terminate,
-            safety_filter: None,
-            filter_range: None,
-            filter_margin: None,
-            filter_gain: SafetyFilter::default().gain,
-            metrics: MetricsMode::Full,
-            target_motion: None,
-            target_feedforward: false,
-            observe_target_velocity: false,
-            obstacles: None,
-            schedule: None,
-            sensing_range_std: 0.0,
-            sensing_bearing_std: 0.0,
-            sensing_dropout: 0.0,
-            sensing_delay: 0,
-            actuator_tau: 0.0,
-        }
-    }
 }
 
 /// An [`EnvConfig`] with every derived quantity computed and checked.

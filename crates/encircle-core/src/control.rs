@@ -10,51 +10,34 @@
 //! `sat` clamps to `[-a_max, a_max]`. Actions are in `[-1, 1]` and finite; an action that a
 //! mode ignores (analytic pursuers, pursuers out of their episode) may be any number.
 
-use serde::{Deserialize, Serialize};
-
+use crate::choice::choice_enum;
 use crate::error::{EncircleError, Result};
 use crate::guidance::Command;
 
-/// What drives a pursuer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ControlMode {
-    /// The guidance law alone; the action is ignored.
-    Analytic,
-    /// `a = sat(a_law + action * residual_scale)`, action in [-1, 1].
-    Residual,
-    /// `a = action * accel_max`, action in [-1, 1].
-    Direct,
+choice_enum! {
+    /// What drives a pursuer.
+    pub enum ControlMode as "control mode" {
+        /// The guidance law alone; the action is ignored.
+        Analytic = "analytic",
+        /// `a = sat(a_law + action * residual_scale)`, action in [-1, 1].
+        Residual = "residual",
+        /// `a = action * accel_max`, action in [-1, 1].
+        Direct = "direct",
+    }
 }
 
-/// What a residual action is added to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ResidualBase {
-    /// The law's saturated command, within [-a_max, a_max] (the default). A residual then
-    /// needs `residual_scale` up to 2 a_max to overrule a saturated law.
-    #[default]
-    Saturated,
-    /// The law's demand before saturation, which at the repulsion's switch-on can be several
-    /// times a_max: the residual corrects what the law asks for, and the sum is saturated once.
-    Demand,
-}
-
-impl ResidualBase {
-    /// Accepted names, in the order of the variants.
-    pub const NAMES: [&'static str; 2] = ["saturated", "demand"];
-
-    /// Parses `"saturated"` or `"demand"`.
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "saturated" => Ok(Self::Saturated),
-            "demand" => Ok(Self::Demand),
-            _ => Err(EncircleError::UnknownOption {
-                what: "residual_base".into(),
-                value: name.into(),
-                allowed: Self::NAMES.join(", "),
-            }),
-        }
+choice_enum! {
+    /// What a residual action is added to.
+    #[derive(Default)]
+    pub enum ResidualBase as "residual_base" {
+        /// The law's saturated command, within [-a_max, a_max] (the default). A residual then
+        /// needs `residual_scale` up to 2 a_max to overrule a saturated law.
+        #[default]
+        Saturated = "saturated",
+        /// The law's demand before saturation, which at the repulsion's switch-on can be
+        /// several times a_max: the residual corrects what the law asks for, and the sum is
+        /// saturated once.
+        Demand = "demand",
     }
 }
 
@@ -77,28 +60,6 @@ pub struct Applied {
 }
 
 impl ControlMode {
-    /// The names accepted by [`ControlMode::parse`], in the order of the variants.
-    pub const NAMES: [&'static str; 3] = ["analytic", "residual", "direct"];
-
-    /// Parses `"analytic"`, `"residual"` or `"direct"`.
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "analytic" => Ok(Self::Analytic),
-            "residual" => Ok(Self::Residual),
-            "direct" => Ok(Self::Direct),
-            _ => Err(EncircleError::UnknownOption {
-                what: "control mode".into(),
-                value: name.into(),
-                allowed: Self::NAMES.join(", "),
-            }),
-        }
-    }
-
-    /// The mode's name as [`ControlMode::parse`] reads it.
-    pub fn name(self) -> &'static str {
-        Self::NAMES[self as usize]
-    }
-
     /// Whether the mode reads its action.
     pub fn uses_action(self) -> bool {
         self != Self::Analytic

@@ -9,6 +9,8 @@
 
 use std::f64::consts::PI;
 
+use crate::error::{number, require_positive, EncircleError, Result};
+
 /// Wraps an angle [rad] into `[-pi, pi)`, the paper's range for headings and angle differences.
 ///
 /// ```
@@ -110,9 +112,122 @@ pub fn advance(state: PursuerState, speed: f64, accel: f64, dt: f64) -> PursuerS
     }
 }
 
+/// Largest magnitude of a coordinate or range [m]: squares of distances between such points
+/// stay far from overflow and are exact to well below a metre.
+pub const MAX_COORDINATE: f64 = 1e12;
+
+/// One pursuer's initial condition.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum InitialPursuer {
+    /// Relative to the target.
+    Polar {
+        /// r_iT [m].
+        range: f64,
+        /// Polar angle of the pursuer about the target, counter-clockwise from +x [rad].
+        angle: f64,
+        /// sigma_i [rad]; in (0, pi) the pursuer turns clockwise about the target.
+        bearing: f64,
+    },
+    /// Inertial.
+    Cartesian {
+        /// x [m].
+        x: f64,
+        /// y [m].
+        y: f64,
+        /// chi [rad].
+        heading: f64,
+    },
+}
+
+impl InitialPursuer {
+    /// The inertial state for a target at `target`.
+    pub fn state(&self, target: &TargetState) -> PursuerState {
+        match *self {
+            Self::Cartesian { x, y, heading } => PursuerState {
+                x,
+                y,
+                heading: wrap_angle(heading),
+            },
+            Self::Polar {
+                range,
+                angle,
+                bearing,
+            } => {
+                // theta_iT points from the pursuer back to the target: the polar angle plus pi.
+                let los = angle + PI;
+                // Two huge (valid, finite) angles can overflow their sum: wrap them first then.
+                let heading = if (los + bearing).is_finite() {
+                    wrap_angle(los + bearing)
+                } else {
+                    wrap_angle(wrap_angle(los) + wrap_angle(bearing))
+                };
+                PursuerState {
+                    x: target.x + range * angle.cos(),
+                    y: target.y + range * angle.sin(),
+                    heading,
+                }
+            }
+        }
+    }
+}
+
+/// `Ok` if every value is at most [`MAX_COORDINATE`] in magnitude.
+pub fn require_coordinates(name: &str, values: &[f64]) -> Result<()> {
+    match values
+        .iter()
+        .find(|v| v.is_nan() || v.abs() > MAX_COORDINATE)
+    {
+        None => Ok(()),
+        Some(v) => Err(EncircleError::invalid(
+            name,
+            number(*v),
+            &format!("coordinates must be at most {MAX_COORDINATE:e} m in magnitude"),
+        )),
+    }
+}
+
+/// The number of steps of `dt` [s] in `duration` [s], rounded: both positive, `dt <=
+/// duration` (at least one step).
+pub fn steps_for(duration: f64, dt: f64) -> Result<usize> {
+    require_positive("duration", duration)?;
+    require_positive("dt", dt)?;
+    if dt > duration {
+        return Err(EncircleError::invalid(
+            "dt",
+            number(dt),
+            &format!(
+                "must be at most duration = {}: a run has at least one step",
+                number(duration)
+            ),
+        ));
+    }
+    let steps = (duration / dt).round();
+    // Beyond 2^53 steps the count is not even exact; the memory limit refuses far fewer.
+    if steps > 2f64.powi(53) {
+        return Err(EncircleError::invalid(
+            "duration",
+            number(duration),
+            &format!("is more than 2^53 steps of dt = {}", number(dt)),
+        ));
+    }
+    Ok(steps as usize)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn steps_for_needs_at_least_one_step() {
+        assert_eq!(steps_for(60.0, 0.01), Ok(6000));
+        assert_eq!(steps_for(0.015, 0.01), Ok(2));
+        assert!(steps_for(0.005, 0.01)
+            .unwrap_err()
+            .to_string()
+            .contains("at most duration"));
+        assert!(steps_for(1e308, 1e-308).is_err());
+        assert!(steps_for(f64::INFINITY, 0.01).is_err());
+    }
 
     #[test]
     fn wrap_covers_the_half_open_range() {

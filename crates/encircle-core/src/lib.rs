@@ -15,6 +15,7 @@
 //! | [`neighbours`] | Algorithm 1 (nearest colliding pursuer), brute force and grid |
 //! | [`guidance`] | the sliding-mode law, its no-avoidance variant and its remedies |
 //! | [`formation`] | the circular-formation law of Sepulchre, Paley & Leonard (a second baseline) |
+//! | [`laws`] | the registry of analytic laws ([`laws::LawKind`]), the one list of their names |
 //! | [`safety`] | the decentralised escape-circle safety filter |
 //! | [`obstacles`] | dynamic obstacles: discs on lines or circles, their random draw |
 //! | [`sensing`] | what each pursuer perceives: sensing noise, dropout, delay |
@@ -45,6 +46,7 @@
 
 pub mod actuator;
 pub mod batch;
+mod choice;
 pub mod config;
 pub mod control;
 pub mod env;
@@ -53,6 +55,7 @@ pub mod formation;
 pub mod geometry;
 pub mod guidance;
 pub mod kinematics;
+pub mod laws;
 pub mod limits;
 pub mod metrics;
 pub mod neighbours;

@@ -68,15 +68,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{number, require_finite, require_non_negative, EncircleError, Result};
 use crate::guidance::GuidanceParams;
-use crate::kinematics::{wrap_angle, PursuerState, TargetState};
+use crate::kinematics::{
+    require_coordinates, wrap_angle, InitialPursuer, PursuerState, TargetState, MAX_COORDINATE,
+};
 use crate::limits::{self, MAX_SCENARIO_FILE_BYTES};
 use crate::obstacles::{Motion, Obstacle, ObstacleSpec, RandomObstacles};
 use crate::sensing::SensingConfig;
 use crate::target_motion::TargetMotion;
-
-/// Largest magnitude of a coordinate or range [m]: squares of distances between such points
-/// stay far from overflow and are exact to well below a metre.
-pub const MAX_COORDINATE: f64 = 1e12;
 
 /// Longest scenario name (it names output folders and files).
 pub const MAX_NAME_LEN: usize = 64;
@@ -88,61 +86,6 @@ pub fn env_rng(seed: u64, env_index: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(env_index);
     rng
-}
-
-/// One pursuer's initial condition.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum InitialPursuer {
-    /// Relative to the target.
-    Polar {
-        /// r_iT [m].
-        range: f64,
-        /// Polar angle of the pursuer about the target, counter-clockwise from +x [rad].
-        angle: f64,
-        /// sigma_i [rad]; in (0, pi) the pursuer turns clockwise about the target.
-        bearing: f64,
-    },
-    /// Inertial.
-    Cartesian {
-        /// x [m].
-        x: f64,
-        /// y [m].
-        y: f64,
-        /// chi [rad].
-        heading: f64,
-    },
-}
-
-impl InitialPursuer {
-    /// The inertial state for a target at `target`.
-    pub fn state(&self, target: &TargetState) -> PursuerState {
-        match *self {
-            Self::Cartesian { x, y, heading } => PursuerState {
-                x,
-                y,
-                heading: wrap_angle(heading),
-            },
-            Self::Polar {
-                range,
-                angle,
-                bearing,
-            } => {
-                // theta_iT points from the pursuer back to the target: the polar angle plus pi.
-                let los = angle + PI;
-                // Two huge (valid, finite) angles can overflow their sum: wrap them first then.
-                let heading = if (los + bearing).is_finite() {
-                    wrap_angle(los + bearing)
-                } else {
-                    wrap_angle(wrap_angle(los) + wrap_angle(bearing))
-                };
-                PursuerState {
-                    x: target.x + range * angle.cos(),
-                    y: target.y + range * angle.sin(),
-                    heading,
-                }
-            }
-        }
-    }
 }
 
 /// One `[[pursuers]]` table as written: either the polar or the Cartesian keys. Parsed as one
@@ -592,7 +535,7 @@ impl Scenario {
         validate_name(&self.name)?;
         self.params.validate()?;
         // Both positive, dt <= duration, and a countable number of steps.
-        crate::trajectory::steps_for(self.duration, self.dt)?;
+        crate::kinematics::steps_for(self.duration, self.dt)?;
         let t = &self.target;
         require_finite("target", &[t.x, t.y, t.vx, t.vy])?;
         require_coordinates("target", &[t.x, t.y])?;
@@ -864,21 +807,6 @@ fn require_interval(name: &str, v: [f64; 2]) -> Result<()> {
             format!("{v:?}"),
             "must be [min, max] with finite min <= max and a finite max - min",
         ))
-    }
-}
-
-/// `Ok` if every value is at most [`MAX_COORDINATE`] in magnitude.
-pub fn require_coordinates(name: &str, values: &[f64]) -> Result<()> {
-    match values
-        .iter()
-        .find(|v| v.is_nan() || v.abs() > MAX_COORDINATE)
-    {
-        None => Ok(()),
-        Some(v) => Err(EncircleError::invalid(
-            name,
-            number(*v),
-            &format!("coordinates must be at most {MAX_COORDINATE:e} m in magnitude"),
-        )),
     }
 }
 

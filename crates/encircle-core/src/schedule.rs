@@ -53,9 +53,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{require_finite, require_non_negative, EncircleError, Result};
+use crate::kinematics::{require_coordinates, InitialPursuer};
 use crate::kinematics::{PursuerState, TargetState};
 use crate::metrics::AgentMetrics;
-use crate::scenario::{require_coordinates, InitialPursuer};
 
 /// Range of a drawn joiner's entry, in units of r_d: outside the circle.
 pub const JOIN_RANGE: [f64; 2] = [3.0, 5.0];

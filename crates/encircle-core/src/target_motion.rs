@@ -28,8 +28,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{number, require_finite, EncircleError, Result};
 use crate::guidance::MAX_PARAM;
+use crate::kinematics::MAX_COORDINATE;
 use crate::kinematics::{advance, wrap_angle, PursuerState, TargetState};
-use crate::scenario::MAX_COORDINATE;
 
 /// Most waypoints a path may have.
 pub const MAX_WAYPOINTS: usize = 1024;

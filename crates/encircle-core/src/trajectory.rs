@@ -10,12 +10,11 @@ use crate::config::EnvConfig;
 use crate::error::{number, require_positive, EncircleError, Result};
 use crate::geometry::Relative;
 use crate::guidance::GuidanceParams;
-use crate::kinematics::{PursuerState, TargetState};
+use crate::kinematics::{require_coordinates, PursuerState, TargetState, MAX_COORDINATE};
 use crate::limits;
 use crate::metrics::{AgentMetrics, EpisodeSummary};
 use crate::neighbours::SearchMethod;
 use crate::obstacles::Obstacle;
-use crate::scenario::{require_coordinates, MAX_COORDINATE};
 use crate::schedule::Schedule;
 use crate::sensing::SensingConfig;
 use crate::target_motion::TargetMotion;
@@ -112,33 +111,6 @@ pub struct Trajectory {
 /// Pursuer-steps between two calls of [`simulate_with`]'s `between_chunks`: a few
 /// milliseconds of work, so Ctrl-C is answered at once without slowing the run.
 pub const CHUNK_PURSUER_STEPS: usize = 1 << 16;
-
-/// The number of steps of `dt` [s] in `duration` [s], rounded: both positive, `dt <=
-/// duration` (at least one step).
-pub fn steps_for(duration: f64, dt: f64) -> Result<usize> {
-    require_positive("duration", duration)?;
-    require_positive("dt", dt)?;
-    if dt > duration {
-        return Err(EncircleError::invalid(
-            "dt",
-            number(dt),
-            &format!(
-                "must be at most duration = {}: a run has at least one step",
-                number(duration)
-            ),
-        ));
-    }
-    let steps = (duration / dt).round();
-    // Beyond 2^53 steps the count is not even exact; the memory limit refuses far fewer.
-    if steps > 2f64.powi(53) {
-        return Err(EncircleError::invalid(
-            "duration",
-            number(duration),
-            &format!("is more than 2^53 steps of dt = {}", number(dt)),
-        ));
-    }
-    Ok(steps as usize)
-}
 
 /// Runs the analytic law from `initial` for `options.steps` steps and records everything.
 pub fn simulate(
@@ -399,17 +371,5 @@ mod tests {
         };
         let err = simulate(&initial, s.target, s.params, far).unwrap_err();
         assert!(err.to_string().contains("`dt` = 1e308"), "{err}");
-    }
-
-    #[test]
-    fn steps_for_needs_at_least_one_step() {
-        assert_eq!(steps_for(60.0, 0.01), Ok(6000));
-        assert_eq!(steps_for(0.015, 0.01), Ok(2));
-        assert!(steps_for(0.005, 0.01)
-            .unwrap_err()
-            .to_string()
-            .contains("at most duration"));
-        assert!(steps_for(1e308, 1e-308).is_err());
-        assert!(steps_for(f64::INFINITY, 0.01).is_err());
     }
 }

@@ -4,8 +4,9 @@
 use encircle_core::config::{EnvConfig, RunOptions};
 use encircle_core::env::{EnvBatch, OutputBuffers};
 use encircle_core::geometry::Relative;
-use encircle_core::guidance::{GuidanceLaw, GuidanceParams, LawKind, NoAvoidanceLaw, TargetRate};
+use encircle_core::guidance::{GuidanceLaw, GuidanceParams, NoAvoidanceLaw, TargetRate};
 use encircle_core::kinematics::{advance, PursuerState, TargetState};
+use encircle_core::laws::LawKind;
 use encircle_core::scenario::Scenario;
 use encircle_core::target_motion::TargetMotion;
 use encircle_core::trajectory::{simulate, SimOptions, Trajectory};

@@ -1,8 +1,8 @@
 //! numpy arrays and Python tuples to engine types, checked once at the boundary.
 
 use encircle_core::error::{require_finite, EncircleError};
+use encircle_core::kinematics::require_coordinates;
 use encircle_core::kinematics::{PursuerState, TargetState};
-use encircle_core::scenario::require_coordinates;
 use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pythonize::depythonize;
@@ -27,7 +27,7 @@ pub fn from_python<T: DeserializeOwned>(
 
 /// An (n, 3) array of [x, y, heading] rows as pursuer states; any array-like of numbers is
 /// accepted and converted to float64. Coordinates are finite and at most
-/// `encircle_core::scenario::MAX_COORDINATE` [m] in magnitude.
+/// `encircle_core::kinematics::MAX_COORDINATE` [m] in magnitude.
 pub fn states_from_array(
     name: &str,
     obj: &Bound<'_, PyAny>,

@@ -1,8 +1,9 @@
 //! Module-level functions: the law and Algorithm 1 on one configuration, and a recorded run.
 
 use encircle_core::batch::{BatchConfig, BatchSim};
-use encircle_core::guidance::{GuidanceParams, LawKind};
+use encircle_core::guidance::GuidanceParams;
 use encircle_core::kinematics::{PursuerState, TargetState};
+use encircle_core::laws::LawKind;
 use encircle_core::limits;
 use encircle_core::trajectory::{simulate_with, SimOptions};
 use encircle_core::EncircleError;

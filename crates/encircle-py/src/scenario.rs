@@ -202,8 +202,9 @@ impl PyScenario {
         target_feedforward: Option<bool>,
         perturbations: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyTrajectory> {
+        use encircle_core::kinematics::steps_for;
         use encircle_core::schedule::Schedule;
-        use encircle_core::trajectory::{simulate_scheduled, steps_for, SimOptions};
+        use encircle_core::trajectory::{simulate_scheduled, SimOptions};
         let perturbed = crate::config::perturbations(py, "Scenario.run", perturbations)?;
         guarded(|| {
             let s = self.0.clone();
