@@ -22,6 +22,10 @@ EXTRA_OF = {
     "rliable": "sweep",
     "mpe2": "bench",
     "supersuit": "bench",
+    "torchrl": "marl",
+    "tensordict": "marl",
+    "benchmarl": "marl",
+    "hydra": "marl",
 }
 
 

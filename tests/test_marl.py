@@ -1,0 +1,179 @@
+"""The TorchRL env and the BenchMARL tasks of ``encircle.marl`` (the ``marl`` extra)."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import numpy as np
+import pytest
+
+import encircle
+from encircle.extras import MissingExtraError
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("torchrl")
+
+from torchrl.envs.utils import check_env_specs  # noqa: E402
+
+from encircle.marl.torchrl_env import GROUP, EncircleTorchRLEnv  # noqa: E402
+
+pytestmark = pytest.mark.filterwarnings(
+    # TorchRL 0.11's collectors warn about their own weight updaters at import.
+    "ignore:Creating .* which inherits from WeightUpdaterBase is deprecated:DeprecationWarning"
+)
+
+SHORT = {"max_time": 5.0}  # 20 decisions of 0.25 s
+
+
+def zero_actions(env: EncircleTorchRLEnv) -> torch.Tensor:
+    return torch.zeros(env.batch_size[0], env.n_agents, 1)
+
+
+def step_zeros(env: EncircleTorchRLEnv, steps: int) -> list:
+    """`steps` decisions of zero actions (the paper's law under residual control) from a
+    reset; the tensordicts TorchRL's step_and_maybe_reset returns, each with its "next"."""
+    td = env.reset()
+    out = []
+    for _ in range(steps):
+        td.set((GROUP, "action"), zero_actions(env))
+        data, td = env.step_and_maybe_reset(td)
+        out.append(data)
+    return out
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {},
+        {"n_pursuers": 12, "neighbours": 2, "control": "direct"},
+        {"scenario": "moving-target", "observe_target_velocity": True},
+        {"schedule": [{"time": 1.0, "join": 1}, {"time": 2.0, "leave": 1}], **SHORT},
+    ],
+)
+def test_check_env_specs_passes(changes) -> None:
+    env = EncircleTorchRLEnv(3, seed=0, **changes)
+    check_env_specs(env, seed=1)
+    n = encircle.BatchEnv(1, **changes).n_pursuers
+    assert env.n_agents == n and env.group_map == {GROUP: [f"pursuer_{i}" for i in range(n)]}
+    assert env.observation_spec["state"].shape == (3, 4 * n)
+
+
+def test_zero_actions_step_the_engine_as_batch_env_does() -> None:
+    env = EncircleTorchRLEnv(2, seed=7, n_pursuers=4, residual_scale=5.0)
+    batch = encircle.BatchEnv(2, n_pursuers=4, residual_scale=5.0)
+    obs, _ = batch.reset(seed=7)
+    steps = step_zeros(env, 5)
+    assert torch.equal(steps[0][GROUP, "observation"], torch.from_numpy(obs))
+    for data in steps:
+        obs, rewards, *_ = batch.step(np.zeros((2, 4)))
+        assert torch.equal(data["next", GROUP, "observation"], torch.from_numpy(obs))
+        assert torch.equal(data["next", GROUP, "reward"][..., 0], torch.from_numpy(rewards))
+
+
+def test_outputs_are_not_overwritten_by_the_next_step() -> None:
+    env = EncircleTorchRLEnv(2, seed=0)
+    first, second = step_zeros(env, 2)
+    assert not torch.equal(
+        first["next", GROUP, "observation"], second["next", GROUP, "observation"]
+    )
+    assert torch.equal(first["next", GROUP, "observation"], second[GROUP, "observation"])
+
+
+def test_the_state_is_that_of_the_parallel_env() -> None:
+    parallel = encircle.parallel_env(scenario="moving-target")
+    parallel.reset(seed=3)
+    env = EncircleTorchRLEnv(1, seed=3, scenario="moving-target")
+    td = env.reset()
+    assert np.array_equal(td["state"][0].numpy(), parallel.state())
+    parallel.step({agent: np.zeros(1, np.float32) for agent in parallel.agents})
+    (data,) = step_zeros(env, 1)
+    assert np.array_equal(data["next", "state"][0].numpy(), parallel.state())
+
+
+def test_a_seed_gives_the_same_bits_and_another_seed_other_episodes() -> None:
+    def rollout(seed: int):
+        env = EncircleTorchRLEnv(3, seed=seed, control="direct")
+        torch.manual_seed(0)
+        return env.rollout(30, break_when_any_done=False)
+
+    a, b, c = rollout(1), rollout(1), rollout(2)
+    assert (a == b).all()
+    assert not torch.equal(a["next", GROUP, "observation"], c["next", GROUP, "observation"])
+    # set_seed applies at the next full reset, as the constructor's seed does.
+    env = EncircleTorchRLEnv(3, control="direct")
+    env.set_seed(1)
+    torch.manual_seed(0)
+    assert (env.rollout(30, break_when_any_done=False) == a).all()
+
+
+def test_an_episode_end_shows_its_last_observation_and_metrics_then_restarts() -> None:
+    env = EncircleTorchRLEnv(2, seed=5, **SHORT)
+    batch = encircle.BatchEnv(2, autoreset_mode="disabled", **SHORT)
+    batch.reset(seed=5)
+    steps = step_zeros(env, 21)
+    for _ in range(20):
+        obs, *_ = batch.step(np.zeros((2, 6)))
+    last = steps[19]["next"]
+    assert last["done"].all() and last["truncated"].all() and not last["terminated"].any()
+    assert last[GROUP, "truncated"].all()
+    assert not any(d["next", "done"].any() for d in steps[:19])
+    assert torch.equal(last[GROUP, "observation"], torch.from_numpy(obs))
+    summary = batch.summaries()
+    enclosed = ~np.isnan(summary["time_to_enclose"])
+    assert np.array_equal(last["episode", "enclosed"].numpy(), enclosed.astype(np.float32))
+    assert np.array_equal(
+        last["episode", "collision"].numpy(), summary["collision"].astype(np.float32)
+    )
+    times = np.where(enclosed, summary["time_to_enclose"], 0.0).astype(np.float32)
+    assert np.array_equal(last["episode", "time_to_enclose"].numpy(), times)
+    assert not steps[18]["next", "episode", "enclosed"].any()
+    # The step after is the first of new episodes, from the reset TorchRL asked for.
+    batch.reset()
+    assert torch.equal(steps[20][GROUP, "observation"], torch.from_numpy(batch.core.obs))
+    assert not steps[20]["next", "done"].any()
+
+
+def test_a_finished_pursuer_stays_done_until_its_environment_restarts() -> None:
+    # Pursuer 0 leaves at 2 s (decision 8), pursuer 6 joins at 1 s (decision 4).
+    schedule = [{"time": 1.0, "join": 1}, {"time": 2.0, "leave": [0]}]
+    env = EncircleTorchRLEnv(1, seed=0, schedule=schedule, **SHORT)
+    steps = step_zeros(env, 21)
+    done = torch.stack([d["next", GROUP, "done"][0, :, 0] for d in steps])
+    terminated = torch.stack([d["next", GROUP, "terminated"][0, :, 0] for d in steps])
+    assert not done[:7, 0].any() and done[7:20, 0].all() and terminated[7:20, 0].all()
+    assert not done[:19, 1:].any() and done[19, 1:].all()
+    assert not terminated[19, 1:].any() and not done[20].any()
+    rewards = torch.stack([d["next", GROUP, "reward"][0, :, 0] for d in steps])
+    assert (rewards[8:20, 0] == 0).all() and (rewards[:3, 6] == 0).all()
+    assert (rewards[4:19, 6] != 0).all()
+
+
+def test_the_env_runs_under_a_data_collector() -> None:
+    # Collector is TorchRL 0.11's name for SyncDataCollector.
+    from torchrl.collectors import Collector
+    from torchrl.envs.utils import RandomPolicy
+
+    env = EncircleTorchRLEnv(4, seed=0, **SHORT)
+    collector = Collector(
+        env, RandomPolicy(env.full_action_spec), frames_per_batch=4 * 30, total_frames=4 * 60
+    )
+    batches = list(collector)
+    collector.shutdown()
+    assert len(batches) == 2 and batches[0].batch_size == (4, 30)
+    # Each environment finished its 20-decision episode once per 20 frames.
+    ends = torch.cat([b["next", "done"][..., 0] for b in batches], dim=1)
+    assert ends.sum() == 4 * 3 and ends[:, 19::20].all()
+
+
+def test_bad_keywords_name_the_env() -> None:
+    with pytest.raises(encircle.UnknownKeywordError, match="EncircleTorchRLEnv"):
+        EncircleTorchRLEnv(2, max_tme=5.0)
+
+
+def test_a_missing_torchrl_names_the_marl_extra(monkeypatch) -> None:
+    for name in [m for m in sys.modules if m == "torchrl" or m.startswith("torchrl.")]:
+        monkeypatch.setitem(sys.modules, name, None)
+    monkeypatch.delitem(sys.modules, "encircle.marl.torchrl_env")
+    with pytest.raises(MissingExtraError, match=r'needs torchrl.*"encircle\[marl\]"'):
+        importlib.import_module("encircle.marl.torchrl_env")
