@@ -177,3 +177,118 @@ def test_a_missing_torchrl_names_the_marl_extra(monkeypatch) -> None:
     monkeypatch.delitem(sys.modules, "encircle.marl.torchrl_env")
     with pytest.raises(MissingExtraError, match=r'needs torchrl.*"encircle\[marl\]"'):
         importlib.import_module("encircle.marl.torchrl_env")
+
+
+def tiny_experiment_config(folder):
+    """BenchMARL's experiment defaults on a budget of 400 frames (two collections of 200)."""
+    from benchmarl.experiment import ExperimentConfig
+
+    config = ExperimentConfig.get_from_yaml()
+    for key, value in {
+        "max_n_frames": 400,
+        "on_policy_collected_frames_per_batch": 200,
+        "on_policy_n_envs_per_worker": 4,
+        "on_policy_n_minibatch_iters": 1,
+        "on_policy_minibatch_size": 100,
+        "off_policy_collected_frames_per_batch": 200,
+        "off_policy_n_envs_per_worker": 4,
+        "off_policy_n_optimizer_steps": 2,
+        "off_policy_train_batch_size": 64,
+        "evaluation_interval": 200,
+        "evaluation_episodes": 2,
+        "render": False,
+        "loggers": ["csv"],
+        "save_folder": str(folder),
+    }.items():
+        setattr(config, key, value)
+    return config
+
+
+def logged(folder) -> dict[str, list[float]]:
+    """The CSV scalars BenchMARL logged under `folder`: name -> values."""
+    return {
+        path.stem: [float(line.split(",")[1]) for line in path.read_text().split()]
+        for path in folder.rglob("scalars/*.csv")
+    }
+
+
+@pytest.mark.parametrize(
+    "name", ["RANDOM_ANNULUS_6", "RANDOM_ANNULUS_12", "MOVING_TARGET", "OBSTACLES"]
+)
+def test_each_benchmarl_task_makes_its_env(name) -> None:
+    pytest.importorskip("benchmarl")
+    from encircle.marl.benchmarl_task import EncircleTask
+
+    task = getattr(EncircleTask, name).get_from_yaml()
+    env = task.get_env_fun(num_envs=2, continuous_actions=True, seed=0, device="cpu")()
+    check_env_specs(env)
+    assert env.config == encircle.EnvConfig(**task.config)
+    assert task.max_steps(env) == 480
+    assert task.group_map(env) == env.group_map
+    assert set(task.state_spec(env).keys()) == {"state"}
+    assert set(task.observation_spec(env).keys(True, True)) == {(GROUP, "observation")}
+    with pytest.raises(encircle.UnknownOptionError, match="continuous actions only"):
+        task.get_env_fun(num_envs=2, continuous_actions=False, seed=0, device="cpu")
+
+
+@pytest.mark.filterwarnings("ignore:SyncDataCollector has been deprecated:DeprecationWarning")
+@pytest.mark.parametrize("algorithm", ["MappoConfig", "IppoConfig", "MasacConfig"])
+def test_a_tiny_benchmarl_run_logs_the_episode_metrics(tmp_path, algorithm) -> None:
+    pytest.importorskip("benchmarl")
+    from benchmarl import algorithms
+    from benchmarl.experiment import Experiment
+    from benchmarl.models import MlpConfig
+
+    from encircle.marl.benchmarl_task import EncircleTask
+
+    task = EncircleTask.RANDOM_ANNULUS_6.get_from_yaml()
+    task.config["max_time"] = 5.0  # 20 decisions: every collection ends 10 episodes
+    experiment = Experiment(
+        task=task,
+        algorithm_config=getattr(algorithms, algorithm).get_from_yaml(),
+        model_config=MlpConfig.get_from_yaml(),
+        critic_model_config=MlpConfig.get_from_yaml(),
+        seed=0,
+        config=tiny_experiment_config(tmp_path),
+    )
+    experiment.run()
+    assert experiment.total_frames == 400
+    scalars = logged(tmp_path)
+    for name in ("collision_rate", "enclosed_fraction"):
+        values = scalars[f"collection_encircle_{name}"]
+        assert len(values) == 2 and all(0.0 <= v <= 1.0 for v in values), name
+    # The closest approach of any pair [m], inf in a batch where no pair came within r_s.
+    assert all(v > 0.0 for v in scalars["collection_encircle_min_distance"])
+
+
+def test_the_benchmarl_command_line_runs_an_encircle_task(tmp_path) -> None:
+    import subprocess
+
+    pytest.importorskip("benchmarl")
+    budget = tiny_experiment_config(tmp_path)
+    overrides = [
+        f"experiment.{key}={value}"
+        for key, value in vars(budget).items()
+        if key.startswith("on_policy") or key == "max_n_frames"
+    ]
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "encircle.marl.run",
+            "algorithm=mappo",
+            "task=encircle/random_annulus_6",
+            "+task.max_time=5.0",
+            *overrides,
+            "experiment.evaluation=false",
+            "experiment.render=false",
+            "experiment.loggers=[csv]",
+            f"experiment.save_folder={tmp_path}",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert len(logged(tmp_path)["collection_encircle_enclosed_fraction"]) == 2
