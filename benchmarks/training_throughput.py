@@ -21,12 +21,23 @@ In one process, alternating (so that a burst of load on this shared machine hits
   settings) and the same torch threads (``torch_threads``, and ``update_threads`` in the
   update, through :class:`encircle.training.ThreadedPPO`); no evaluation.
 
+- ``BenchMARL MAPPO ...``: BenchMARL's MAPPO on the ``encircle/random_annulus_6`` task
+  (:mod:`encircle.marl.benchmarl_task`, the batched TorchRL env), ``--benchmarl-iters``
+  collections (default 4) with no evaluation and no loggers, torch threads as encircle's; once
+  at BenchMARL's shipped experiment, algorithm and model defaults (10 envs, 6000 frames per
+  collection, 45 minibatches of 400 frames, 256x256 MLPs) and once with encircle's shipped PPO
+  settings (its num_envs, n_steps, batch, epochs, 64x64 Tanh, engine threads);
+  ``--no-benchmarl`` skips them. A BenchMARL frame is one environment's step: n decisions.
+
 The wall clock of each run is split by wrapping SB3's methods for the duration of the run:
 ``env`` is the time inside ``env.step`` as ``collect_rollouts`` calls it (the engine or MPE2,
 the VecEnv adapters and VecMonitor), ``inference`` is the rest of ``collect_rollouts`` (policy
 forward passes, rollout buffer, callbacks per step, advantages) less ``callbacks``, the
 rollout-end callbacks (encircle's periodic evaluation and checkpoints), ``update`` is
 ``PPO.train()`` and ``other`` the remainder (set-up, the final evaluation, saving, logging).
+For BenchMARL, ``env`` is the time inside the env's ``_step`` and ``_reset``, ``inference`` the
+rest of BenchMARL's collection timer (policy, TorchRL's step bookkeeping), ``update`` its
+training timer (advantages and the PPO minibatches) and ``other`` the remainder.
 
 A run's rate is decisions trained / its wall clock; a decision is one pursuer's (agent's)
 action. Each alternative's figure is its best of ``--repeat`` runs. Nothing is asserted.
@@ -61,6 +72,9 @@ QUICK = {
     "evaluation.batch": 2,
     "env.max_time": 10.0,
 }
+#: BenchMARL experiment keys of ``--quick`` for its defaults row: 60 steps of its 10 envs, two
+#: minibatches.
+QUICK_BENCHMARL = {"on_policy_collected_frames_per_batch": 600, "on_policy_n_minibatch_iters": 2}
 PARTS = ("env", "inference", "update", "callbacks", "other")
 
 
@@ -191,6 +205,111 @@ def run_mpe(exp: Any, rollouts: int, cpus: int) -> dict[str, Any]:
     return result(int(model.num_timesteps), wall, split)
 
 
+def benchmarl_settings(exp: Any) -> dict[str, dict[str, Any]]:
+    """Experiment, model and task changes of each BenchMARL row: BenchMARL's defaults, and
+    the PPO settings of `exp` (frames = decisions / n; SB3's epochs of minibatches)."""
+    n = exp.env.resolved_scenario.n_pursuers
+    p, envs = exp.ppo, exp.controller.num_envs
+    minibatches = exp.rollout // p.batch_size
+    return {
+        "BenchMARL MAPPO (BenchMARL defaults)": {"experiment": {}, "model": {}, "task": {}},
+        "BenchMARL MAPPO (encircle train's PPO settings)": {
+            "experiment": {
+                "on_policy_n_envs_per_worker": envs,
+                "on_policy_collected_frames_per_batch": exp.rollout // n,
+                "on_policy_minibatch_size": p.batch_size // n,
+                "on_policy_n_minibatch_iters": p.n_epochs * minibatches,
+                "lr": p.learning_rate,
+                "gamma": p.gamma,
+            },
+            "model": {"num_cells": list(p.net_arch)},
+            "task": {"threads": exp.env_threads},
+        },
+    }
+
+
+def run_benchmarl(exp: Any, changes: dict[str, dict[str, Any]], iters: int) -> dict[str, Any]:
+    """`iters` collections and updates of BenchMARL's MAPPO on encircle/random_annulus_6."""
+    import torch
+
+    from encircle.extras import needed
+
+    with needed("the BenchMARL rows of benchmarks/training_throughput.py (or --no-benchmarl)"):
+        from benchmarl.algorithms import MappoConfig
+        from benchmarl.experiment import Experiment, ExperimentConfig
+        from benchmarl.experiment.logger import Logger
+        from benchmarl.models import MlpConfig
+
+        from encircle.marl.benchmarl_task import EncircleTask
+        from encircle.marl.torchrl_env import EncircleTorchRLEnv
+
+    config = ExperimentConfig.get_from_yaml()
+    for key, value in {
+        "evaluation": False,
+        "render": False,
+        "loggers": [],
+        **changes["experiment"],
+    }.items():
+        setattr(config, key, value)
+    config.create_json = False
+    config.max_n_frames = iters * config.on_policy_collected_frames_per_batch
+    model = MlpConfig.get_from_yaml()
+    for key, value in changes["model"].items():
+        setattr(model, key, value)
+    task = EncircleTask.RANDOM_ANNULUS_6.get_from_yaml()
+    task.config.update(changes["task"])
+    timers = {"collection": 0.0, "training": 0.0}
+    env_seconds = [0.0]
+
+    def timed(method: Any) -> Any:
+        def run(self: Any, *args: Any, **kw: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return method(self, *args, **kw)
+            finally:
+                env_seconds[0] += time.perf_counter() - start
+
+        return run
+
+    def log(self: Any, values: dict[str, Any], step: int | None = None) -> None:
+        for name in timers:
+            timers[name] += values.get(f"timers/{name}_time", 0.0)
+
+    saved = EncircleTorchRLEnv._step, EncircleTorchRLEnv._reset, Logger.log
+    threads = torch.get_num_threads()
+    torch.set_num_threads(exp.torch_threads)
+    EncircleTorchRLEnv._step = timed(saved[0])  # type: ignore[method-assign]
+    EncircleTorchRLEnv._reset = timed(saved[1])  # type: ignore[method-assign]
+    Logger.log = log  # type: ignore[method-assign]
+    try:
+        with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # TorchRL's renamed collector
+            # A collection shorter than an episode (480 decisions) has no episode return.
+            warnings.filterwarnings("ignore", "No episode terminated this iteration")
+            config.save_folder = tmp
+            start = time.perf_counter()
+            experiment = Experiment(
+                task=task,
+                algorithm_config=MappoConfig.get_from_yaml(),
+                model_config=model,
+                critic_model_config=model,
+                seed=0,
+                config=config,
+            )
+            experiment.run()
+            wall = time.perf_counter() - start
+    finally:
+        EncircleTorchRLEnv._step, EncircleTorchRLEnv._reset, Logger.log = saved  # type: ignore[method-assign]
+        torch.set_num_threads(threads)
+    split = Split()
+    split.env, split.collect, split.update = (
+        env_seconds[0],
+        timers["collection"],
+        timers["training"],
+    )
+    return result(experiment.total_frames * mpe_agents(exp), wall, split)
+
+
 def mpe_agents(exp: Any) -> int:
     return exp.env.resolved_scenario.n_pursuers
 
@@ -249,6 +368,10 @@ def main() -> None:
     parser.add_argument("--mpe-cpus", type=int, default=0, help="SuperSuit num_cpus (default 0)")
     parser.add_argument("--no-mpe", action="store_true", help="skip the MPE2 pipeline")
     parser.add_argument(
+        "--benchmarl-iters", type=int, help="collections of each BenchMARL row (default 4)"
+    )
+    parser.add_argument("--no-benchmarl", action="store_true", help="skip the BenchMARL rows")
+    parser.add_argument(
         "--variant",
         action="append",
         default=[],
@@ -298,6 +421,13 @@ def main() -> None:
             f"the shipped PPO settings, {mpe_rollouts} rollouts"
         )
 
+    marl = {} if args.no_benchmarl else benchmarl_settings(shipped)
+    if args.quick and marl:
+        marl["BenchMARL MAPPO (BenchMARL defaults)"]["experiment"].update(QUICK_BENCHMARL)
+    marl_iters = args.benchmarl_iters or (1 if args.quick else 4)
+    for name, changes in marl.items():
+        print(f"{name}: changes {changes}, {marl_iters} collections")
+
     warm_up()
     runs: dict[str, list[dict[str, Any]]] = {}
     for i in range(repeat):
@@ -307,6 +437,9 @@ def main() -> None:
         if not args.no_mpe:
             runs.setdefault(mpe_name, []).append(run_mpe(shipped, mpe_rollouts, args.mpe_cpus))
             report_run(mpe_name, i, runs[mpe_name][-1])
+        for name, changes in marl.items():
+            runs.setdefault(name, []).append(run_benchmarl(shipped, changes, marl_iters))
+            report_run(name, i, runs[name][-1])
 
     best = {name: max(rs, key=lambda r: r["decisions_per_second"]) for name, rs in runs.items()}
     reference = best[mpe_name]["decisions_per_second"] if mpe_name in best else None
@@ -336,6 +469,7 @@ def main() -> None:
                     "uptime_start": info["load_average"],
                     "uptime_end": os.getloadavg(),
                     "mpe": {"agents": mpe_agents(shipped), "num_cpus": args.mpe_cpus},
+                    "benchmarl": {"collections": marl_iters, "changes": marl},
                     "alternatives": {n: e.to_dict() for n, e in alternatives.items()},
                     "runs": runs,
                     "best": best,

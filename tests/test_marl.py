@@ -292,3 +292,29 @@ def test_the_benchmarl_command_line_runs_an_encircle_task(tmp_path) -> None:
     )
     assert run.returncode == 0, run.stderr[-2000:]
     assert len(logged(tmp_path)["collection_encircle_enclosed_fraction"]) == 2
+
+
+def test_the_throughput_benchmark_times_the_benchmarl_rows(tmp_path, monkeypatch) -> None:
+    import json
+    import runpy
+    from pathlib import Path
+
+    pytest.importorskip("benchmarl")
+    pytest.importorskip("stable_baselines3")
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "training_throughput.py"
+    out = tmp_path / "figures.json"
+    argv = [str(script), "--quick", "--no-mpe", "--benchmarl-iters", "1", "--json", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    runpy.run_path(str(script), run_name="__main__")
+    best = json.loads(out.read_text())["best"]
+    # One collection each: BenchMARL's 600 frames of 6 pursuers; encircle's rollout of 4
+    # environments x 16 steps as frames.
+    assert best["BenchMARL MAPPO (BenchMARL defaults)"]["decisions"] == 600 * 6
+    assert best["BenchMARL MAPPO (encircle train's PPO settings)"]["decisions"] == 4 * 16 * 6
+    for name in (
+        "BenchMARL MAPPO (BenchMARL defaults)",
+        "BenchMARL MAPPO (encircle train's PPO settings)",
+    ):
+        parts = best[name]["seconds"]
+        assert all(parts[p] > 0 for p in ("env", "inference", "update")), parts
+        assert sum(parts.values()) == pytest.approx(best[name]["wall_seconds"])

@@ -18,7 +18,8 @@ SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "training_throughp
 
 def test_quick_run_times_both_pipelines(tmp_path, monkeypatch, capsys) -> None:
     out = tmp_path / "figures.json"
-    argv = [str(SCRIPT), "--quick", "--variant", "epochs1:ppo.n_epochs=1", "--json", str(out)]
+    argv = [str(SCRIPT), "--quick", "--no-benchmarl", "--variant", "epochs1:ppo.n_epochs=1"]
+    argv += ["--json", str(out)]
     monkeypatch.setattr(sys, "argv", argv)
     runpy.run_path(str(SCRIPT), run_name="__main__")
     figures = json.loads(out.read_text())
