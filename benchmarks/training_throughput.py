@@ -22,12 +22,14 @@ In one process, alternating (so that a burst of load on this shared machine hits
   update, through :class:`encircle.training.ThreadedPPO`); no evaluation.
 
 - ``BenchMARL MAPPO ...``: BenchMARL's MAPPO on the ``encircle/random_annulus_6`` task
-  (:mod:`encircle.marl.benchmarl_task`, the batched TorchRL env), ``--benchmarl-iters``
-  collections (default 4) with no evaluation and no loggers, torch threads as encircle's; once
-  at BenchMARL's shipped experiment, algorithm and model defaults (10 envs, 6000 frames per
-  collection, 45 minibatches of 400 frames, 256x256 MLPs) and once with encircle's shipped PPO
-  settings (its num_envs, n_steps, batch, epochs, 64x64 Tanh, engine threads);
-  ``--no-benchmarl`` skips them. A BenchMARL frame is one environment's step: n decisions.
+  (:mod:`encircle.marl.benchmarl_task`, the batched TorchRL env) with no evaluation and no
+  loggers, torch threads as encircle's: once at BenchMARL's shipped experiment, algorithm and
+  model defaults (10 envs, 6000 frames per collection, 45 epochs of minibatches of 400 frames,
+  256x256 MLPs; one collection, about 36k decisions) and once with encircle's shipped PPO
+  settings (its num_envs, n_steps, minibatch, epochs, learning rate, 64x64 Tanh, engine
+  threads; four collections, about 98k decisions); ``--benchmarl-iters`` sets the collections
+  of both, ``--no-benchmarl`` skips them. A BenchMARL frame is one environment's step: n
+  decisions.
 
 The wall clock of each run is split by wrapping SB3's methods for the duration of the run:
 ``env`` is the time inside ``env.step`` as ``collect_rollouts`` calls it (the engine or MPE2,
@@ -206,29 +208,34 @@ def run_mpe(exp: Any, rollouts: int, cpus: int) -> dict[str, Any]:
 
 
 def benchmarl_settings(exp: Any) -> dict[str, dict[str, Any]]:
-    """Experiment, model and task changes of each BenchMARL row: BenchMARL's defaults, and
-    the PPO settings of `exp` (frames = decisions / n; SB3's epochs of minibatches)."""
+    """Experiment, model and task changes and collections of each BenchMARL row: BenchMARL's
+    defaults, and the PPO settings of `exp` (frames = decisions / n)."""
     n = exp.env.resolved_scenario.n_pursuers
     p, envs = exp.ppo, exp.controller.num_envs
-    minibatches = exp.rollout // p.batch_size
     return {
-        "BenchMARL MAPPO (BenchMARL defaults)": {"experiment": {}, "model": {}, "task": {}},
+        "BenchMARL MAPPO (BenchMARL defaults)": {
+            "experiment": {},
+            "model": {},
+            "task": {},
+            "collections": 1,
+        },
         "BenchMARL MAPPO (encircle train's PPO settings)": {
             "experiment": {
                 "on_policy_n_envs_per_worker": envs,
                 "on_policy_collected_frames_per_batch": exp.rollout // n,
                 "on_policy_minibatch_size": p.batch_size // n,
-                "on_policy_n_minibatch_iters": p.n_epochs * minibatches,
+                "on_policy_n_minibatch_iters": p.n_epochs,
                 "lr": p.learning_rate,
                 "gamma": p.gamma,
             },
             "model": {"num_cells": list(p.net_arch)},
             "task": {"threads": exp.env_threads},
+            "collections": 4,
         },
     }
 
 
-def run_benchmarl(exp: Any, changes: dict[str, dict[str, Any]], iters: int) -> dict[str, Any]:
+def run_benchmarl(exp: Any, changes: dict[str, Any], iters: int) -> dict[str, Any]:
     """`iters` collections and updates of BenchMARL's MAPPO on encircle/random_annulus_6."""
     import torch
 
@@ -424,9 +431,12 @@ def main() -> None:
     marl = {} if args.no_benchmarl else benchmarl_settings(shipped)
     if args.quick and marl:
         marl["BenchMARL MAPPO (BenchMARL defaults)"]["experiment"].update(QUICK_BENCHMARL)
-    marl_iters = args.benchmarl_iters or (1 if args.quick else 4)
+    for changes in marl.values():
+        changes["collections"] = args.benchmarl_iters or (
+            1 if args.quick else changes["collections"]
+        )
     for name, changes in marl.items():
-        print(f"{name}: changes {changes}, {marl_iters} collections")
+        print(f"{name}: changes {changes}")
 
     warm_up()
     runs: dict[str, list[dict[str, Any]]] = {}
@@ -438,7 +448,9 @@ def main() -> None:
             runs.setdefault(mpe_name, []).append(run_mpe(shipped, mpe_rollouts, args.mpe_cpus))
             report_run(mpe_name, i, runs[mpe_name][-1])
         for name, changes in marl.items():
-            runs.setdefault(name, []).append(run_benchmarl(shipped, changes, marl_iters))
+            runs.setdefault(name, []).append(
+                run_benchmarl(shipped, changes, changes["collections"])
+            )
             report_run(name, i, runs[name][-1])
 
     best = {name: max(rs, key=lambda r: r["decisions_per_second"]) for name, rs in runs.items()}
@@ -469,7 +481,7 @@ def main() -> None:
                     "uptime_start": info["load_average"],
                     "uptime_end": os.getloadavg(),
                     "mpe": {"agents": mpe_agents(shipped), "num_cpus": args.mpe_cpus},
-                    "benchmarl": {"collections": marl_iters, "changes": marl},
+                    "benchmarl": marl,
                     "alternatives": {n: e.to_dict() for n, e in alternatives.items()},
                     "runs": runs,
                     "best": best,

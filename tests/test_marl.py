@@ -259,6 +259,30 @@ def test_a_tiny_benchmarl_run_logs_the_episode_metrics(tmp_path, algorithm) -> N
         assert len(values) == 2 and all(0.0 <= v <= 1.0 for v in values), name
     # The closest approach of any pair [m], inf in a batch where no pair came within r_s.
     assert all(v > 0.0 for v in scalars["collection_encircle_min_distance"])
+    if algorithm != "MasacConfig":
+        check_the_policy_as_an_encircle_controller(experiment)
+
+
+def check_the_policy_as_an_encircle_controller(experiment) -> None:
+    """The trained actor acts through encircle's evaluator as BenchMARL's evaluation runs it."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from encircle.evaluation import run_episodes
+    from encircle.marl.benchmarl_task import controller
+
+    ctrl = controller(experiment, "mappo-tiny")
+    env = EncircleTorchRLEnv(3, seed=4, max_time=5.0)
+    td = env.reset()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        expected = experiment.policy(td)[GROUP, "action"]
+    obs = td[GROUP, "observation"].reshape(-1, env.observation_spec[GROUP, "observation"].shape[-1])
+    assert np.array_equal(ctrl.policy.act(obs.numpy()), expected.reshape(-1, 1).numpy())
+    assert ctrl.env_config["max_time"] == 5.0
+    records = run_episodes(ctrl, [20000, 20001], threads=1)
+    assert [r.seed for r in records] == [20000, 20001]
+    assert records == run_episodes(ctrl, [20000, 20001], threads=1)
+    with pytest.raises(encircle.ShapeError, match="multiple of its 6 pursuers"):
+        ctrl.policy.act(obs.numpy()[:5])
 
 
 def test_the_benchmarl_command_line_runs_an_encircle_task(tmp_path) -> None:

@@ -36,19 +36,24 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from encircle.extras import needed
 
 with needed("encircle.marl.benchmarl_task"):
+    import torch
     import yaml  # a dependency of BenchMARL's Hydra
     from benchmarl.environments import Task, TaskClass, task_config_registry
-    from tensordict import TensorDictBase
+    from tensordict import TensorDict, TensorDictBase
     from torchrl.data import Composite
     from torchrl.envs import EnvBase
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from encircle.exceptions import UnknownOptionError
+from encircle.evaluation import Controller
+from encircle.exceptions import ShapeError, UnknownOptionError
 from encircle.marl.torchrl_env import GROUP, EncircleTorchRLEnv
 
-__all__ = ["CONF", "EncircleTask", "EncircleTaskClass", "register"]
+__all__ = ["CONF", "BenchmarlPolicy", "EncircleTask", "EncircleTaskClass", "controller", "register"]
 
 #: The Hydra configuration folder of the tasks (``task/encircle/NAME.yaml``).
 CONF = Path(__file__).parent / "conf"
@@ -159,3 +164,47 @@ def register() -> None:
     entry point, :mod:`encircle.marl.run`, looks ``task=`` up in)."""
     for task in EncircleTask:
         task_config_registry[f"{ENV_NAME}/{task.name.lower()}"] = task
+
+
+class BenchmarlPolicy:
+    """The policy of a BenchMARL experiment on an ``encircle/...`` task as the policy of an
+    :class:`encircle.evaluation.Controller`: ``act(obs)`` maps an (m, obs_dim) array of
+    observations, m a multiple of n (rows environment by environment, as the evaluator gives
+    them), to (m, 1) deterministic actions (BenchMARL's evaluation mode: the mean of the
+    TanhNormal, within [-1, 1]). The actor of MAPPO and IPPO reads only each pursuer's own
+    observation (their critics differ), so it runs decentralised, as the evaluator needs."""
+
+    action_dim = 1
+
+    def __init__(self, experiment: Any, name: str) -> None:
+        env = _encircle_env(experiment.test_env)
+        self.name = name
+        self.n_agents = env.n_agents
+        self.obs_dim = env.observation_spec[GROUP, "observation"].shape[-1]
+        #: The keywords the policy was trained with (an ``EnvConfig.to_dict()``).
+        self.env_config = env.config.to_dict()
+        self._actor = experiment.policy
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        m = len(obs)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim or m % self.n_agents:
+            raise ShapeError(
+                f"policy `{self.name}` takes (m, {self.obs_dim}) observations with m a multiple "
+                f"of its {self.n_agents} pursuers; got shape {obs.shape}"
+            )
+        envs = m // self.n_agents
+        observation = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))
+        agents = TensorDict(
+            {"observation": observation.reshape(envs, self.n_agents, self.obs_dim)},
+            batch_size=(envs, self.n_agents),
+        )
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            out = self._actor(TensorDict({GROUP: agents}, batch_size=(envs,)))
+        return out.get((GROUP, "action")).reshape(m, 1).numpy()
+
+
+def controller(experiment: Any, name: str) -> Controller:
+    """A trained BenchMARL experiment as a controller of
+    :func:`encircle.evaluation.run_episodes` (``name`` names it in the records)."""
+    policy = BenchmarlPolicy(experiment, name)
+    return Controller(name, policy, policy.env_config)
