@@ -1,7 +1,7 @@
 """MAPPO against IPPO on ``encircle/random_annulus_6`` (residual control), evaluated by encircle's
 evaluator on held-out episodes beside the paper's law and the law without avoidance:
 
-    python examples/marl/mappo_vs_ippo.py --frames 160000 --seeds 0 1 --episodes 500 \\
+    python examples/marl/mappo_vs_ippo.py --frames 163840 --seeds 0 1 --episodes 500 \\
         --out docs/results/marl-n6.json
 
 Trains one BenchMARL run at a time on one torch thread and one engine thread (seeds
@@ -77,7 +77,9 @@ def evaluate(ctrl: Controller, seeds: list[int], **settings: Any) -> dict[str, A
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--frames", type=int, default=160_000, help="frames per run (x6 decisions)")
+    parser.add_argument(
+        "--frames", type=int, default=163_840, help="frames per run (x n decisions)"
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--episodes", type=int, default=500)
     parser.add_argument("--first-seed", type=int, default=20_000)
@@ -91,10 +93,9 @@ def main() -> None:
             for seed in args.seeds:
                 experiment, wall = train(algorithm, seed, args.frames, Path(tmp))
                 name = f"{algorithm} seed {seed}"
-                decisions = experiment.total_frames * 6
-                reports.append(
-                    evaluate(controller(experiment, name), seeds, decisions=decisions, wall=wall)
-                )
+                ctrl = controller(experiment, name)
+                decisions = experiment.total_frames * ctrl.policy.n_agents
+                reports.append(evaluate(ctrl, seeds, decisions=decisions, wall=wall))
                 print(f"{name}: {decisions:,} decisions in {wall:.0f} s", flush=True)
     print(report_markdown(reports))
     if args.out is not None:
