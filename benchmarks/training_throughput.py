@@ -235,6 +235,18 @@ def benchmarl_settings(exp: Any) -> dict[str, dict[str, Any]]:
     }
 
 
+def benchmarl_rows(args: argparse.Namespace, shipped: Any) -> dict[str, dict[str, Any]]:
+    """The BenchMARL rows the command line asks for (none with ``--no-benchmarl``), printed."""
+    marl = {} if args.no_benchmarl else benchmarl_settings(shipped)
+    if args.quick and marl:
+        marl["BenchMARL MAPPO (BenchMARL defaults)"]["experiment"].update(QUICK_BENCHMARL)
+    for name, changes in marl.items():
+        quick = 1 if args.quick else changes["collections"]
+        changes["collections"] = args.benchmarl_iters or quick
+        print(f"{name}: changes {changes}")
+    return marl
+
+
 def run_benchmarl(exp: Any, changes: dict[str, Any], iters: int) -> dict[str, Any]:
     """`iters` collections and updates of BenchMARL's MAPPO on encircle/random_annulus_6."""
     import torch
@@ -362,7 +374,8 @@ def row(name: str, res: dict[str, Any], reference: float | None) -> list[str]:
     ]
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
+    """The command line (see the module docs)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="tiny budgets, one repeat")
     parser.add_argument("--repeat", type=int, help="runs of each alternative (default 2, quick 1)")
@@ -375,7 +388,7 @@ def main() -> None:
     parser.add_argument("--mpe-cpus", type=int, default=0, help="SuperSuit num_cpus (default 0)")
     parser.add_argument("--no-mpe", action="store_true", help="skip the MPE2 pipeline")
     parser.add_argument(
-        "--benchmarl-iters", type=int, help="collections of each BenchMARL row (default 4)"
+        "--benchmarl-iters", type=int, help="collections of each BenchMARL row (default 1, 4)"
     )
     parser.add_argument("--no-benchmarl", action="store_true", help="skip the BenchMARL rows")
     parser.add_argument(
@@ -386,7 +399,11 @@ def main() -> None:
         help="also run encircle with these experiment keys changed; repeatable",
     )
     parser.add_argument("--json", type=Path, help="write the figures here")
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def main() -> None:
+    args = parse_args()
 
     from encircle.experiment import Experiment
 
@@ -428,15 +445,7 @@ def main() -> None:
             f"the shipped PPO settings, {mpe_rollouts} rollouts"
         )
 
-    marl = {} if args.no_benchmarl else benchmarl_settings(shipped)
-    if args.quick and marl:
-        marl["BenchMARL MAPPO (BenchMARL defaults)"]["experiment"].update(QUICK_BENCHMARL)
-    for changes in marl.values():
-        changes["collections"] = args.benchmarl_iters or (
-            1 if args.quick else changes["collections"]
-        )
-    for name, changes in marl.items():
-        print(f"{name}: changes {changes}")
+    marl = benchmarl_rows(args, shipped)
 
     warm_up()
     runs: dict[str, list[dict[str, Any]]] = {}
