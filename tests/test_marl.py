@@ -267,7 +267,7 @@ def check_the_policy_as_an_encircle_controller(experiment) -> None:
     """The trained actor acts through encircle's evaluator as BenchMARL's evaluation runs it."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from encircle.evaluation import run_episodes
+    from encircle.learning.evaluation import run_episodes
     from encircle.marl.benchmarl_task import controller
 
     ctrl = controller(experiment, "mappo-tiny")

@@ -9,7 +9,7 @@ Trains one BenchMARL run at a time on one torch thread and one engine thread (se
 encircle train's shipped PPO settings (64 envs x 64 decisions per collection, minibatches of
 1024 frames, 5 epochs, 64x64 Tanh, lr 3e-4: the "encircle train's PPO settings" row of
 ``benchmarks/training_throughput.py``), then evaluates every policy with
-:func:`encircle.evaluation.run_episodes` on the seeds ``--first-seed`` ... (held out: the
+:func:`encircle.learning.evaluation.run_episodes` on the seeds ``--first-seed`` ... (held out: the
 streams (k, 0)), collisions only recorded. Prints the markdown table of ``docs/marl.md`` and
 writes the reports (with the training wall clock) to ``--out``.
 """
@@ -29,7 +29,7 @@ from benchmarl.algorithms import IppoConfig, MappoConfig
 from benchmarl.experiment import Experiment, ExperimentConfig
 from benchmarl.models import MlpConfig
 
-from encircle.evaluation import Controller, report, report_markdown, run_episodes
+from encircle.learning.evaluation import Controller, report, report_markdown, run_episodes
 from encircle.marl.benchmarl_task import EncircleTask, controller
 
 ALGORITHMS = {"mappo": MappoConfig, "ippo": IppoConfig}

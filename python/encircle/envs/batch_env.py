@@ -81,6 +81,11 @@ class BatchEnv(EngineFront):
         c = self._core
         return c.obs, c.rewards, c.terminated, c.truncated, self._infos()
 
+    def state(self) -> np.ndarray:
+        """(num_envs, 4 n) float32: the global state of every environment for centralised
+        critics, the ParallelEnv's ``state()`` of each."""
+        return self._global_state()
+
     def _infos(self) -> dict[str, Any]:
         c = self._core
         return {

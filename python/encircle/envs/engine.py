@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from encircle import _native
 from encircle.config import EnvConfig, env_config
 from encircle.envs.actions import IgnoredActions
@@ -45,6 +47,20 @@ class EngineFront:
     def config(self) -> EnvConfig:
         """The configuration."""
         return self._core.config
+
+    def _global_state(self) -> np.ndarray:
+        """(num_envs, 4 n) float32, the global state of every environment for centralised
+        critics: [x, y, cos chi, sin chi] of every pursuer, positions relative to the target
+        over r_d (``spaces.state_space``)."""
+        core = self._core
+        states = core.states()
+        targets = np.array([core.target(env) for env in range(core.num_envs)])
+        relative = (states[..., :2] - targets[:, None, :]) / core.params.radius
+        heading = states[..., 2]
+        block = np.concatenate(
+            [relative, np.cos(heading)[..., None], np.sin(heading)[..., None]], axis=-1
+        )
+        return block.reshape(core.num_envs, -1).astype(np.float32)
 
 
 def engine_snapshot(state: Any, owner: str) -> bytes:

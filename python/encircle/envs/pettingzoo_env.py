@@ -229,18 +229,7 @@ class EncircleParallelEnv(ParallelEnv, EzPickle, EngineFront):
     def state(self) -> np.ndarray:
         """Global state for centralised critics: [x, y, cos chi, sin chi] of every pursuer,
         positions relative to the target over r_d (float32, shape (4 n,), in ``state_space``)."""
-        states = self._core.states()[0]
-        tx, ty = self._core.target(0)
-        radius = self._core.params.radius
-        out = np.column_stack(
-            [
-                (states[:, 0] - tx) / radius,
-                (states[:, 1] - ty) / radius,
-                np.cos(states[:, 2]),
-                np.sin(states[:, 2]),
-            ]
-        )
-        return out.astype(np.float32).ravel()
+        return self._global_state()[0]
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -49,8 +49,8 @@ with needed("encircle.marl.benchmarl_task"):
     from torchrl.envs import EnvBase
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from encircle.evaluation import Controller
 from encircle.exceptions import ShapeError, UnknownOptionError
+from encircle.learning.evaluation import Controller
 from encircle.marl.torchrl_env import GROUP, EncircleTorchRLEnv
 
 __all__ = ["CONF", "BenchmarlPolicy", "EncircleTask", "EncircleTaskClass", "controller", "register"]
@@ -168,7 +168,7 @@ def register() -> None:
 
 class BenchmarlPolicy:
     """The policy of a BenchMARL experiment on an ``encircle/...`` task as the policy of an
-    :class:`encircle.evaluation.Controller`: ``act(obs)`` maps an (m, obs_dim) array of
+    :class:`encircle.learning.evaluation.Controller`: ``act(obs)`` maps an (m, obs_dim) array of
     observations, m a multiple of n (rows environment by environment, as the evaluator gives
     them), to (m, 1) deterministic actions (BenchMARL's evaluation mode: the mean of the
     TanhNormal, within [-1, 1]). The actor of MAPPO and IPPO reads only each pursuer's own
@@ -205,6 +205,6 @@ class BenchmarlPolicy:
 
 def controller(experiment: Any, name: str) -> Controller:
     """A trained BenchMARL experiment as a controller of
-    :func:`encircle.evaluation.run_episodes` (``name`` names it in the records)."""
+    :func:`encircle.learning.evaluation.run_episodes` (``name`` names it in the records)."""
     policy = BenchmarlPolicy(experiment, name)
     return Controller(name, policy, policy.env_config)

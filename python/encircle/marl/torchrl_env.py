@@ -94,7 +94,6 @@ class EncircleTorchRLEnv(EnvBase):
         self.n_agents = core.n_pursuers
         self.agent_names = [f"pursuer_{i}" for i in range(self.n_agents)]
         self.group_map = {GROUP: list(self.agent_names)}
-        self._radius = core.params.radius
         shape = (num_envs, self.n_agents)
         self._agent_terminated = np.zeros(shape, dtype=bool)
         self._agent_truncated = np.zeros(shape, dtype=bool)
@@ -207,7 +206,7 @@ class EncircleTorchRLEnv(EnvBase):
         out = TensorDict(
             {
                 GROUP: TensorDict(agents, batch_size=(num_envs, n)),
-                "state": torch.from_numpy(self._state()),
+                "state": torch.from_numpy(self._batch.state()),
                 "episode": self._episode_metrics(over),
                 "done": torch.from_numpy(over.copy()).unsqueeze(-1),
                 "terminated": torch.from_numpy(terminated).unsqueeze(-1),
@@ -216,18 +215,6 @@ class EncircleTorchRLEnv(EnvBase):
             batch_size=(num_envs,),
         )
         return out if self.device == torch.device("cpu") else out.to(self.device)
-
-    def _state(self) -> np.ndarray:
-        """(E, 4 n) float32: ``parallel_env().state()`` of every environment."""
-        core = self._batch.core
-        states = core.states()
-        targets = np.array([core.target(env) for env in range(self.batch_size[0])])
-        relative = (states[..., :2] - targets[:, None, :]) / self._radius
-        heading = states[..., 2]
-        block = np.concatenate(
-            [relative, np.cos(heading)[..., None], np.sin(heading)[..., None]], axis=-1
-        )
-        return block.reshape(len(states), -1).astype(np.float32)
 
     def _episode_metrics(self, over: np.ndarray) -> TensorDict:
         """The ``"episode"`` entries: the summaries of the environments that `over` marks."""
