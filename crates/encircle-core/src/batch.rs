@@ -34,7 +34,7 @@ use crate::laws::LawKind;
 use crate::metrics::{summarize, AgentMetrics, AgentStep, EpisodeSummary, FilterStep};
 use crate::neighbours::{Candidates, NeighbourSearch, Positions, SearchMethod};
 use crate::obstacles::{DiscState, Obstacle, MAX_OBSTACLES};
-use crate::safety::{filter, SafetyFilter};
+use crate::safety::{filter, FilterOutcome, SafetyFilter};
 use crate::scenario::{env_rng, Scenario};
 use crate::schedule::{self, Schedule, ScheduleState};
 use crate::sensing::{sensing_rng, Perception, SensingConfig};
@@ -592,115 +592,19 @@ impl World {
         self.commanded = true;
     }
 
+    /// One physics step, as named phases: sense, then per active pursuer command, control,
+    /// filter, actuate, move and record, then the clock, the obstacle contacts, the target's
+    /// move, the pair contacts, the schedule's events and the perception record.
     fn physics_step(&mut self, law: &dyn GuidanceLaw, set: StepSettings<'_>, actions: &[f64]) {
         let p = law.params();
-        let n = self.x.len();
-        // The state has not moved since `evaluate` sensed it and ran the law, so its commands
-        // are this step's (the law is a function of the sensed state alone): bit-identical,
-        // and at one physics step per decision it saves running the law twice.
-        let reuse = self.sensed && self.commanded;
-        if !self.sensed {
-            self.sense(p, set.cell);
-        }
-        (self.sensed, self.commanded) = (false, false);
+        let reuse = self.sense_phase(p, set.cell);
         let t_start = self.time;
-        let orbit = p.orbit_accel();
-        // The states at the start of the step: what the safety filter senses, and the start
-        // points of the closest-approach pass.
-        self.prev_x.copy_from_slice(&self.x);
-        self.prev_y.copy_from_slice(&self.y);
-        self.prev_heading.copy_from_slice(&self.heading);
-        let start = Positions {
-            x: &self.prev_x,
-            y: &self.prev_y,
-            active: &self.active,
-        };
-        for i in 0..n {
-            if !self.active[i] {
+        for i in 0..self.x.len() {
+            if self.active[i] {
+                self.pursuer_phases(law, &set, actions[i], i, reuse, t_start);
+            } else {
                 self.accel[i] = 0.0;
                 self.saturated[i] = false;
-                continue;
-            }
-            let own = self.rel[i];
-            let cmd = if reuse {
-                self.commands[i]
-            } else {
-                self.command(law, set.target_feedforward, i)
-            };
-            let applied = set.control[i].apply(&cmd, actions[i], &set.residual, p.accel_max);
-            let (mut accel, saturated) = (applied.accel, applied.saturated);
-            let mut filtered = None;
-            if let Some(safety) = &set.safety {
-                let sensed = &mut self.sensed_states;
-                let heading = &self.prev_heading;
-                let range_sq = safety.sensing_range * safety.sensing_range;
-                sensed.clear();
-                self.search.for_each_candidate(start, i, |j| {
-                    // The filter skips farther ones too; not copying them is cheaper.
-                    if distance_squared(start.x[i], start.y[i], start.x[j], start.y[j]) <= range_sq
-                    {
-                        sensed.push(PursuerState {
-                            x: start.x[j],
-                            y: start.y[j],
-                            heading: heading[j],
-                        });
-                    }
-                });
-                let own_state = PursuerState {
-                    x: start.x[i],
-                    y: start.y[i],
-                    heading: heading[i],
-                };
-                let out = filter(
-                    safety,
-                    &own_state,
-                    p.speed,
-                    accel,
-                    p.accel_max,
-                    set.dt,
-                    sensed,
-                    &self.obstacle_now,
-                );
-                filtered = Some((accel, out));
-                accel = out.accel;
-            }
-            if set.actuator_tau > 0.0 {
-                let lag = lag_step(self.lagged[i], accel, set.actuator_tau, set.dt);
-                self.lagged[i] = lag.end;
-                accel = lag.mean;
-            }
-            self.law_accel[i] = cmd.accel;
-            self.sliding[i] = cmd.sliding;
-            self.accel[i] = accel;
-            self.saturated[i] = saturated;
-            let next = advance(
-                PursuerState {
-                    x: self.x[i],
-                    y: self.y[i],
-                    heading: self.heading[i],
-                },
-                p.speed,
-                accel,
-                set.dt,
-            );
-            (self.x[i], self.y[i], self.heading[i]) = (next.x, next.y, next.heading);
-            if set.metrics == MetricsMode::Full {
-                let step = AgentStep {
-                    accel,
-                    saturated,
-                    sliding: cmd.sliding,
-                    nearest: if cmd.repulsion { self.nearest[i] } else { None },
-                    bearing: own.bearing,
-                    abs_range_error: own.range_error(p.radius).abs(),
-                    filter: filtered.map(|(nominal, out)| FilterStep {
-                        correction: (out.accel - nominal).abs(),
-                        intervened: out.intervened,
-                        infeasible: out.infeasible,
-                    }),
-                };
-                self.metrics[i].record(&step, set.dt, t_start, orbit, set.enclose_tolerance);
-            } else {
-                self.metrics[i].record_effort(accel, set.dt);
             }
         }
         if let (Some(s), MetricsMode::Full) = (set.schedule, set.metrics) {
@@ -711,39 +615,187 @@ impl World {
         // A product, not a running sum: the clock must not drift over long episodes.
         self.time = self.steps as f64 * set.dt;
         self.obstacle_contacts(t_start, set.collision_radius);
-        // The target reacts to the pursuers where they were at the start of the step, as
-        // they sensed it.
+        self.target_phase(&set, p.speed);
+        self.pair_contacts(&set, t_start);
+        self.events_phase(&set);
+        // What the step left, for the sensing delay: after the target and the schedule moved.
+        if let Some(p) = &mut self.perception {
+            p.record(&self.x, &self.y, &self.heading, self.target);
+        }
+    }
+
+    /// Sense: the geometry and Algorithm 1 at the step's start (unless `evaluate` left them),
+    /// and the start-of-step states that the safety filter and the closest-approach pass
+    /// read. Returns whether the law's commands of `evaluate` are this step's: the state has
+    /// not moved since it sensed and ran the law (a function of the sensed state alone), so
+    /// reusing them is bit-identical and at one physics step per decision saves running the
+    /// law twice.
+    #[inline]
+    fn sense_phase(&mut self, p: &GuidanceParams, cell: f64) -> bool {
+        let reuse = self.sensed && self.commanded;
+        if !self.sensed {
+            self.sense(p, cell);
+        }
+        (self.sensed, self.commanded) = (false, false);
+        self.prev_x.copy_from_slice(&self.x);
+        self.prev_y.copy_from_slice(&self.y);
+        self.prev_heading.copy_from_slice(&self.heading);
+        reuse
+    }
+
+    /// One active pursuer's step: command (the law), control (the mode and the action),
+    /// filter, actuate (the lag), move (the exact arc), record (its metrics).
+    #[inline]
+    fn pursuer_phases(
+        &mut self,
+        law: &dyn GuidanceLaw,
+        set: &StepSettings<'_>,
+        action: f64,
+        i: usize,
+        reuse: bool,
+        t_start: f64,
+    ) {
+        let p = law.params();
+        let cmd = if reuse {
+            self.commands[i]
+        } else {
+            self.command(law, set.target_feedforward, i)
+        };
+        let applied = set.control[i].apply(&cmd, action, &set.residual, p.accel_max);
+        let (nominal, saturated) = (applied.accel, applied.saturated);
+        let filtered = set
+            .safety
+            .as_ref()
+            .map(|safety| self.filter_phase(safety, p, nominal, set.dt, i));
+        let accel = self.actuate_phase(i, filtered.map_or(nominal, |f| f.accel), set);
+        self.law_accel[i] = cmd.accel;
+        self.sliding[i] = cmd.sliding;
+        self.accel[i] = accel;
+        self.saturated[i] = saturated;
+        let next = advance(
+            PursuerState {
+                x: self.x[i],
+                y: self.y[i],
+                heading: self.heading[i],
+            },
+            p.speed,
+            accel,
+            set.dt,
+        );
+        (self.x[i], self.y[i], self.heading[i]) = (next.x, next.y, next.heading);
+        if set.metrics == MetricsMode::Full {
+            let step = AgentStep {
+                accel,
+                saturated,
+                sliding: cmd.sliding,
+                nearest: if cmd.repulsion { self.nearest[i] } else { None },
+                bearing: self.rel[i].bearing,
+                abs_range_error: self.rel[i].range_error(p.radius).abs(),
+                filter: filtered.map(|out| FilterStep {
+                    correction: (out.accel - nominal).abs(),
+                    intervened: out.intervened,
+                    infeasible: out.infeasible,
+                }),
+            };
+            let orbit = p.orbit_accel();
+            self.metrics[i].record(&step, set.dt, t_start, orbit, set.enclose_tolerance);
+        } else {
+            self.metrics[i].record_effort(accel, set.dt);
+        }
+    }
+
+    /// Filter: the safety filter on pursuer i's `accel` [m/s^2], against the start-of-step
+    /// states of the neighbours the search finds within its range and the obstacles.
+    #[inline]
+    fn filter_phase(
+        &mut self,
+        safety: &SafetyFilter,
+        p: &GuidanceParams,
+        accel: f64,
+        dt: f64,
+        i: usize,
+    ) -> FilterOutcome {
         let start = Positions {
             x: &self.prev_x,
             y: &self.prev_y,
             active: &self.active,
         };
+        let sensed = &mut self.sensed_states;
+        let heading = &self.prev_heading;
+        let range_sq = safety.sensing_range * safety.sensing_range;
+        sensed.clear();
+        self.search.for_each_candidate(start, i, |j| {
+            // The filter skips farther ones too; not copying them is cheaper.
+            if distance_squared(start.x[i], start.y[i], start.x[j], start.y[j]) <= range_sq {
+                sensed.push(PursuerState {
+                    x: start.x[j],
+                    y: start.y[j],
+                    heading: heading[j],
+                });
+            }
+        });
+        let own_state = PursuerState {
+            x: start.x[i],
+            y: start.y[i],
+            heading: heading[i],
+        };
+        filter(
+            safety,
+            &own_state,
+            p.speed,
+            accel,
+            p.accel_max,
+            dt,
+            sensed,
+            &self.obstacle_now,
+        )
+    }
+
+    /// Actuate: pursuer i's applied acceleration [m/s^2] through the actuator lag, if any.
+    #[inline]
+    fn actuate_phase(&mut self, i: usize, accel: f64, set: &StepSettings<'_>) -> f64 {
+        if set.actuator_tau > 0.0 {
+            let lag = lag_step(self.lagged[i], accel, set.actuator_tau, set.dt);
+            self.lagged[i] = lag.end;
+            return lag.mean;
+        }
+        accel
+    }
+
+    /// The target moves; it reacts to the pursuers where they were at the start of the step,
+    /// as they sensed it.
+    #[inline]
+    fn target_phase(&mut self, set: &StepSettings<'_>, speed: f64) {
         target_motion::step(
             set.target_motion,
             &mut self.motion,
             &mut self.target,
-            p.speed,
+            speed,
             set.dt,
             self.time,
             Pursuers {
-                x: start.x,
-                y: start.y,
-                active: start.active,
+                x: &self.prev_x,
+                y: &self.prev_y,
+                active: &self.active,
             },
         );
+    }
 
-        // Pairs found from the start-of-step grid: a pair that comes within the collision
-        // radius during the step started within collision_radius + 2 v dt, which a cell
-        // covers (`search_cell`), so no such pair is missed. Pairs that start farther apart
-        // than a cell are skipped, by brute force as by the grid: distances are exact below
-        // cell - 2 v dt, and a pursuer that nobody approached keeps +inf.
+    /// Contacts: the closest approach of every nearby pair in the step that started at
+    /// `t_start` [s]. Pairs found from the start-of-step grid: a pair that comes within the
+    /// collision radius during the step started within collision_radius + 2 v dt, which a
+    /// cell covers (`search_cell`), so no such pair is missed. Pairs that start farther apart
+    /// than a cell are skipped, by brute force as by the grid: distances are exact below
+    /// cell - 2 v dt, and a pursuer that nobody approached keeps +inf.
+    #[inline]
+    fn pair_contacts(&mut self, set: &StepSettings<'_>, t_start: f64) {
         let reach_sq = set.cell * set.cell;
         let pos = Positions {
             x: &self.prev_x,
             y: &self.prev_y,
             active: &self.active,
         };
-        for i in 0..n {
+        for i in 0..self.x.len() {
             if !self.active[i] {
                 continue;
             }
@@ -764,8 +816,13 @@ impl World {
                 }
             });
         }
+    }
+
+    /// Events: the clock has reached the next step's start, so the schedule's events due
+    /// then act (pursuers join and leave).
+    #[inline]
+    fn events_phase(&mut self, set: &StepSettings<'_>) {
         if let Some(s) = set.schedule {
-            // The clock has reached the next step's start: the events due then act.
             let pursuers = schedule::Pursuers {
                 x: &mut self.x,
                 y: &mut self.y,
@@ -775,10 +832,6 @@ impl World {
             };
             self.schedule
                 .apply_due(s, self.steps, &self.target, &mut self.rng, pursuers);
-        }
-        // What the step left, for the sensing delay: after the target and the schedule moved.
-        if let Some(p) = &mut self.perception {
-            p.record(&self.x, &self.y, &self.heading, self.target);
         }
     }
 

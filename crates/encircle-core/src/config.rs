@@ -175,7 +175,7 @@ env_fields! {
     /// The guidance law. Default [`LawKind::SlidingMode`], the paper's.
     law: LawKind = LawKind::SlidingMode;
         "", Law, Str, Choices::Names(&LawKind::NAMES),
-        "the analytic law: \"sliding-mode\" (the paper's), \"no-avoidance\" (its repulsion off), \"remedied\" (the remedies of GuidanceParams.remedied() on) or \"circular-formation\"";
+        "the analytic law, one of encircle._native.law_names() (the paper's \"sliding-mode\", its variants and the baselines; docs/safety.md)";
     /// Scale of a residual action [m/s^2]: action 1 adds this much. Default 10.
     residual_scale: f64 = 10.0;
         "m/s^2", Control, Float, Choices::Any,
@@ -239,7 +239,7 @@ env_fields! {
     #[serde(with = "filter_serde")]
     safety_filter: Option<FilterKind> = None;
         "", Filter, Str, Choices::NoneOr(&FilterKind::NAMES),
-        "safety filter after the control mode: None/\"none\" (off), \"reciprocal\" or \"worst-case\"";
+        "safety filter after the control mode: None/\"none\" (off) or the kind of filter (choices; docs/safety.md)";
     /// Neighbours farther than this are ignored by the safety filter [m]. Default `None`: the
     /// law's sensing range r_s.
     filter_range: Option<f64> = None;
@@ -879,7 +879,8 @@ mod tests {
         let err = EnvConfig::from_toml("safety_filter = \"qp\"")
             .unwrap_err()
             .to_string();
-        assert!(err.contains("none, reciprocal, worst-case"), "{err}");
+        let allowed = format!("none, {}", FilterKind::NAMES.join(", "));
+        assert!(err.contains(&allowed), "{err}");
         let err = parse_safety_filter("cbf").unwrap_err();
         assert!(matches!(err, EncircleError::UnknownOption { .. }));
     }

@@ -1,4 +1,4 @@
-//! Guidance laws: the paper's sliding-mode law (`eqn:ctrl`) and the same law without repulsion.
+//! The paper's sliding-mode law (`eqn:ctrl`), with or without its repulsion (`avoidance`).
 //!
 //! With e_i = r_iT - r_d, e_i' = -v cos(sigma_i), and the nearest colliding pursuer P_j
 //! (delta_i = 1 when it exists, else 0), the sliding variable is (`eqn:slid_final`)
@@ -332,16 +332,11 @@ pub trait GuidanceLaw: Send + Sync + std::fmt::Debug {
     }
 }
 
-/// The paper's law, `eqn:ctrl`.
+/// The paper's law, `eqn:ctrl`; with `params.avoidance` false, the same law with the
+/// repulsive term switched off (delta_i = 0 always): the baseline that shows what the
+/// collision avoidance buys.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlidingModeLaw {
-    params: GuidanceParams,
-}
-
-/// The paper's law with the repulsive term switched off (delta_i = 0 always): the baseline
-/// that shows what the collision avoidance buys.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NoAvoidanceLaw {
     params: GuidanceParams,
 }
 
@@ -351,13 +346,11 @@ impl SlidingModeLaw {
         params.validate()?;
         Ok(Self { params })
     }
-}
 
-impl NoAvoidanceLaw {
-    /// Validates `params` and builds the law.
-    pub fn new(params: GuidanceParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Self { params })
+    /// The nearest colliding pursuer the law avoids: none when avoidance is off.
+    #[inline]
+    fn avoided<'a>(&self, nearest: Option<&'a Relative>) -> Option<&'a Relative> {
+        nearest.filter(|_| self.params.avoidance)
     }
 }
 
@@ -368,7 +361,7 @@ impl GuidanceLaw for SlidingModeLaw {
 
     #[inline]
     fn command(&self, own: &Relative, nearest: Option<&Relative>) -> Command {
-        sliding_mode(&self.params, own, nearest, None)
+        sliding_mode(&self.params, own, self.avoided(nearest), None)
     }
 
     #[inline]
@@ -384,43 +377,15 @@ impl GuidanceLaw for SlidingModeLaw {
         sliding_mode(
             &self.params,
             own,
-            nearest,
+            self.avoided(nearest),
             Some(TargetRate::new(own, vx, vy)),
         )
     }
 }
 
-impl GuidanceLaw for NoAvoidanceLaw {
-    fn params(&self) -> &GuidanceParams {
-        &self.params
-    }
-
-    #[inline]
-    fn command(&self, own: &Relative, _nearest: Option<&Relative>) -> Command {
-        sliding_mode(&self.params, own, None, None)
-    }
-
-    #[inline]
-    fn command_feedforward(
-        &self,
-        i: usize,
-        swarm: &[Relative],
-        _active: &[bool],
-        _nearest: Option<&Relative>,
-        (vx, vy): (f64, f64),
-    ) -> Command {
-        let own = &swarm[i];
-        sliding_mode(&self.params, own, None, Some(TargetRate::new(own, vx, vy)))
-    }
-}
-
-/// The law `params.avoidance` selects: [`SlidingModeLaw`] or [`NoAvoidanceLaw`].
+/// The sliding-mode law on `params`, with or without avoidance as `params.avoidance` says.
 pub fn law_for(params: GuidanceParams) -> Result<Box<dyn GuidanceLaw>> {
-    Ok(if params.avoidance {
-        Box::new(SlidingModeLaw::new(params)?)
-    } else {
-        Box::new(NoAvoidanceLaw::new(params)?)
-    })
+    Ok(Box::new(SlidingModeLaw::new(params)?))
 }
 
 /// `sign(s)` with sign(0) = 0, or `sat(s / phi)` inside a boundary layer of width `phi > 0`.
@@ -605,9 +570,12 @@ mod tests {
         assert!((c.demand - bracket / s).abs() < 1e-10);
         assert!(c.repulsion);
         // The comparison law ignores the neighbour.
-        let free = NoAvoidanceLaw::new(p)
-            .unwrap()
-            .command(&rel(150.0, 1.0), Some(&rel(120.0, 0.3)));
+        let free = SlidingModeLaw::new(GuidanceParams {
+            avoidance: false,
+            ..p
+        })
+        .unwrap()
+        .command(&rel(150.0, 1.0), Some(&rel(120.0, 0.3)));
         assert!((free.sliding - (-40.0 * co + 45.0)).abs() < 1e-12 && !free.repulsion);
     }
 
@@ -635,9 +603,10 @@ mod tests {
     fn sliding_variable_decreases_at_rate_k() {
         let p = GuidanceParams {
             accel_max: 1e9,
+            avoidance: false,
             ..Default::default()
         };
-        let law = NoAvoidanceLaw::new(p).unwrap();
+        let law = SlidingModeLaw::new(p).unwrap();
         let target = TargetState::at(0.0, 0.0);
         // 400 m out, bearing 0.6 rad: S > 0 well away from the singularity.
         let mut s = PursuerState {

@@ -10,11 +10,11 @@
 //!
 //! | module | concept |
 //! |---|---|
-//! | [`kinematics`] | pursuer and target state, the exact zero-order-hold arc |
+//! | [`kinematics`] | pursuer and target state and initial conditions, the exact zero-order-hold arc, steps of a run |
 //! | [`geometry`] | r_iT, theta_iT, sigma_i, e_i, d_ij, psi_ij, r_ij |
 //! | [`neighbours`] | Algorithm 1 (nearest colliding pursuer), brute force and grid |
 //! | [`guidance`] | the sliding-mode law, its no-avoidance variant and its remedies |
-//! | [`formation`] | the circular-formation law of Sepulchre, Paley & Leonard (a second baseline) |
+//! | [`formation`] | the circular formation law of Sepulchre, Paley & Leonard (a second baseline) |
 //! | [`laws`] | the registry of analytic laws ([`laws::LawKind`]), the one list of their names |
 //! | [`safety`] | the decentralised escape-circle safety filter |
 //! | [`obstacles`] | dynamic obstacles: discs on lines or circles, their random draw |
@@ -23,7 +23,7 @@
 //! | [`scenario`] | built-in and TOML scenarios, seeded random initial conditions |
 //! | [`target_motion`] | the target's motion: constant velocity, waypoints, evasive |
 //! | [`schedule`] | pursuers joining and leaving mid-episode |
-//! | [`batch`] | E environments x n pursuers stepped in parallel |
+//! | [`batch`] | E environments x n pursuers stepped in parallel; one physics step as named phases |
 //! | [`config`] | [`config::EnvConfig`], the one schema of the RL environment and its defaults |
 //! | [`control`] | control modes: law, law + residual, direct; the rule set of actions |
 //! | [`reward`] | the reward, term by term |

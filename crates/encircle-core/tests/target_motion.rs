@@ -4,7 +4,7 @@
 use encircle_core::config::{EnvConfig, RunOptions};
 use encircle_core::env::{EnvBatch, OutputBuffers};
 use encircle_core::geometry::Relative;
-use encircle_core::guidance::{GuidanceLaw, GuidanceParams, NoAvoidanceLaw, TargetRate};
+use encircle_core::guidance::{GuidanceLaw, GuidanceParams, SlidingModeLaw, TargetRate};
 use encircle_core::kinematics::{advance, PursuerState, TargetState};
 use encircle_core::laws::LawKind;
 use encircle_core::scenario::Scenario;
@@ -68,9 +68,10 @@ fn feedforward_lowers_the_tracking_error_on_a_constant_velocity_target() {
 fn the_feedforward_law_slides_at_rate_k_on_a_moving_target() {
     let p = GuidanceParams {
         accel_max: 1e9,
+        avoidance: false,
         ..Default::default()
     };
-    let law = NoAvoidanceLaw::new(p).unwrap();
+    let law = SlidingModeLaw::new(p).unwrap();
     let (ux, uy) = (8.0, -3.0);
     let sliding = |s: &PursuerState, t: &TargetState, ff: bool| {
         let rel = [Relative::new(s, t)];
