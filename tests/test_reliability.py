@@ -281,6 +281,239 @@ def test_d13_out_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     assert "exists" in capsys.readouterr().err
 
 
+# D10-D13, further inputs: every bad input to the command line exits 2 with one line, before
+# anything is written.
+TINY_EXPERIMENT = """
+timesteps = 300
+seeds = [0]
+checkpoints = 0
+
+[env]
+max_time = 10.0
+
+[controller]
+num_envs = 2
+
+[ppo]
+n_steps = 32
+batch_size = 128
+n_epochs = 1
+
+[evaluation]
+episodes = 2
+interval = 0
+"""
+
+
+def usage_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    """Runs the command line on `argv`, asserts exit status 2 with one line on stderr that is
+    no internal error, and returns that line."""
+    assert cli(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "internal error" not in err, err
+    return err
+
+
+def write_sweep(folder: Path, extra: str = "", name: str = "v") -> Path:
+    """A sweep file over the tiny experiment (held-out episodes 10000.., one variant)."""
+    (folder / "tiny.toml").write_text(TINY_EXPERIMENT)
+    path = folder / "sweep.toml"
+    path.write_text(
+        f'experiment = "tiny.toml"\nseeds = [0]\n{extra}\n'
+        f'[[variant]]\nname = "{name}"\nset = {{ "env.residual_scale" = 20.0 }}\n'
+    )
+    return path
+
+
+def test_d10_experiment_evaluation_episodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    path = tmp_path / "e.toml"
+    path.write_text(TINY_EXPERIMENT.replace("episodes = 2", f"episodes = {10**12}"))
+    err = usage_error(["train", str(path), "--out", str(tmp_path / "out")], capsys)
+    assert "evaluation.episodes" in err and "ENCIRCLE_MAX_BYTES" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_d10_sweep_heldout_episodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    path = write_sweep(tmp_path, f"[heldout]\nepisodes = {10**12}\n")
+    err = usage_error(["sweep", str(path), "--out", str(tmp_path / "out")], capsys)
+    assert "heldout.episodes" in err and "set_memory_limit" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_d10_episode_bound_follows_the_memory_limit():
+    from encircle.learning import evaluation
+    from encircle.learning.experiment import RECORD_BYTES, check_episodes
+
+    previous = encircle.memory_limit()
+    encircle.set_memory_limit(10 * RECORD_BYTES)
+    try:
+        check_episodes("episodes", 10)
+        with pytest.raises(ResourceError, match="at most 10 episodes"):
+            check_episodes("episodes", 11)
+        # A range of seeds reaches the check unmaterialised.
+        with pytest.raises(ResourceError):
+            evaluation.run_episodes(evaluation.Controller("sliding-mode"), range(10**12))
+    finally:
+        encircle.set_memory_limit(previous)
+
+
+DEEP = "x = " + "[" * 5000 + "]" * 5000 + "\n"
+
+
+@pytest.mark.parametrize("command", ["train", "sweep"])
+def test_d11_toml_nested_5000_deep(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str
+):
+    path = tmp_path / "deep.toml"
+    path.write_text(DEEP)
+    err = usage_error([command, str(path), "--out", str(tmp_path / "out")], capsys)
+    assert "too deeply" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        ["--timesteps", "1" + "0" * 400],
+        ["--seeds", str(2**32)],
+        ["--set", "seeds=[4294967296]"],
+        ["--set", "ppo.n_epochs=" + "[" * 5000],
+        ["--set", "evaluation.first_seed=18446744073709551615"],
+    ],
+    ids=["timesteps-401-digits", "seed-2**32", "set-seed-2**32", "set-deep", "eval-seeds-past-u64"],
+)
+def test_d11_train_options_refused_before_output(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], options: list[str]
+):
+    path = tmp_path / "e.toml"
+    path.write_text(TINY_EXPERIMENT)
+    usage_error(["train", str(path), "--out", str(tmp_path / "out"), *options], capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.toml"]
+
+
+def test_d11_training_seed_beyond_32_bits_in_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+):
+    path = tmp_path / "e.toml"
+    path.write_text(TINY_EXPERIMENT.replace("seeds = [0]", "seeds = [4294967296]"))
+    assert "4294967295" in usage_error(["train", str(path), "--out", str(tmp_path / "o")], capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.toml"]
+
+
+@pytest.mark.parametrize(
+    "plan",
+    ["not json", "{}", "[]", '{"seeds": [0]}', "\xff", "[" * 100_000],
+    ids=["text", "empty-object", "list", "partial", "non-utf8", "deep"],
+)
+def test_d11_report_only_on_a_bad_sweep_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], plan: str
+):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sweep.json").write_bytes(plan.encode("latin-1"))
+    err = usage_error(["sweep", "s.toml", "--out", str(out), "--report-only"], capsys)
+    assert "sweep.json" in err
+
+
+def test_d11_report_only_on_a_plan_with_a_bad_variant_name(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+):
+    from encircle.learning.sweep import load_sweep
+
+    out = tmp_path / "out"
+    out.mkdir()
+    plan = load_sweep(write_sweep(tmp_path)).plan(out)
+    plan["variants"][0]["name"] = "../escape"
+    (out / "sweep.json").write_text(json.dumps(plan))
+    usage_error(["sweep", "s.toml", "--out", str(out), "--report-only"], capsys)
+
+
+def test_d11_eval_seeds_past_the_engine_range(capsys: pytest.CaptureFixture[str]):
+    err = usage_error(["eval", "--seed", str(2**64 - 1), "--episodes", "2"], capsys)
+    assert "--seed" in err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        [],
+        ["bogus"],
+        ["run"],
+        ["run", "paper-six", "--bogus"],
+        ["eval", "--episodes", "x"],
+        ["eval", "--obstacles", "[" * 5000],
+        ["train"],
+        ["sweep", "s.toml", "--num-cpus", "0"],
+    ],
+    ids=[
+        "none",
+        "unknown-command",
+        "no-scenario",
+        "unknown-option",
+        "bad-count",
+        "deep-toml",
+        "no-file",
+        "zero-cpus",
+    ],
+)
+def test_d12_every_argparse_error_is_one_line(capsys: pytest.CaptureFixture[str], argv: list[str]):
+    with pytest.raises(SystemExit) as exit_:
+        cli(argv)
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("encircle"), err
+
+
+def test_d13_eval_out_is_the_working_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+):
+    monkeypatch.chdir(tmp_path)
+    for out in (".", str(tmp_path.parent)):
+        err = usage_error(["eval", "--episodes", "1", "--out", out, "--overwrite"], capsys)
+        assert "working directory" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", ["run", "eval", "reproduce"])
+def test_d13_out_under_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str):
+    target = tmp_path / "file"
+    target.write_text("x")
+    argv = {"run": ["run", "paper-six"], "eval": ["eval", "--episodes", "1"]}.get(
+        command, ["reproduce"]
+    )
+    assert "is not a folder" in usage_error([*argv, "--out", str(target / "sub")], capsys)
+    assert target.read_text() == "x"
+
+
+def test_d13_long_variant_name_is_refused_before_output(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+):
+    path = write_sweep(tmp_path, name="v" * 300)
+    assert "variant.name" in usage_error(["sweep", str(path), "--out", str(tmp_path / "o")], capsys)
+    assert not (tmp_path / "o").exists()
+
+
+def test_d13_a_failed_swap_restores_the_old_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    from encircle import atomic
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old.txt").write_text("old")
+    real = atomic.os.replace
+
+    def replace(src: Any, dst: Any) -> None:
+        if ".partial-" in str(src):
+            raise OSError(16, "Device or resource busy")
+        real(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", replace)
+    with pytest.raises(OSError), atomic.output_folder(out, overwrite=True) as staging:
+        (staging / "new.txt").write_text("new")
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    assert (out / "old.txt").read_text() == "old"
+
+
 # Limits stated in the issue: GuidanceParams pickles (a fix already in; kept as a test).
 def test_guidance_params_pickle_round_trips():
     import pickle

@@ -77,7 +77,7 @@ def files(tmp_path: Path) -> Path:
 def test_a_sweep_file_resolves_each_variant(files: Path) -> None:
     sweep = load_sweep(files / "sweep.toml")
     assert [v.name for v in sweep.variants] == ["scale-20", "scale-50"]
-    assert sweep.heldout.seeds == list(range(10000, 10006))
+    assert sweep.heldout.seeds == range(10000, 10006)
     assert sweep.heldout.radii == [5.0, 1.0]
     exp = sweep.experiments["scale-50"]
     assert (exp.env.residual_scale, exp.seeds, exp.timesteps) == (50.0, [0, 1], 300)

@@ -99,12 +99,7 @@ def output_folder(path: str | os.PathLike[str], *, overwrite: bool = False) -> I
         yield staging
         check_output_folder(path, overwrite=overwrite)
         if path.exists():
-            # Move the old folder aside first, so that `path` is at every moment the old
-            # complete folder or the new one.
-            old = _fresh(path, "old", folder=True)
-            os.replace(path, old / path.name)
-            os.replace(staging, path)
-            shutil.rmtree(old)
+            _swap(staging, path)
         else:
             os.replace(staging, path)
     finally:
@@ -112,13 +107,45 @@ def output_folder(path: str | os.PathLike[str], *, overwrite: bool = False) -> I
             shutil.rmtree(staging)
 
 
+def _swap(staging: Path, path: Path) -> None:
+    """Replaces the folder `path` by `staging`, moving the old folder aside first so that
+    `path` is at every moment the old complete folder or the new one; a failed move puts the
+    old folder back and leaves no ``.old`` folder behind."""
+    old = _fresh(path, "old", folder=True)
+    aside = old / path.name
+    try:
+        os.replace(path, aside)
+    except BaseException:
+        old.rmdir()
+        raise
+    try:
+        os.replace(staging, path)
+    except BaseException:
+        os.replace(aside, path)
+        old.rmdir()
+        raise
+    shutil.rmtree(old)
+
+
 def check_output_folder(path: str | os.PathLike[str], *, overwrite: bool = False) -> None:
     """Raises :class:`OutputError` if `path` is a symlink, exists as something other than a
-    folder, or exists at all without `overwrite`."""
+    folder, lies under a file, is or holds the working directory (which cannot be moved aside),
+    or exists at all without `overwrite`."""
     path = Path(path)
     refuse_symlink(path)
     if path.exists() and not path.is_dir():
         raise OutputError(f"output folder `{path}` exists and is not a folder")
+    for parent in path.parents:
+        if parent.exists() and not parent.is_dir():
+            raise OutputError(
+                f"output folder `{path}` cannot be made: `{parent}` exists and is not a folder"
+            )
+    resolved = path.resolve()
+    if Path.cwd().is_relative_to(resolved):
+        raise OutputError(
+            f"output folder `{path}` is or holds the working directory, which a run cannot "
+            "replace; name a new folder"
+        )
     if path.exists() and not overwrite:
         raise OutputError(
             f"output folder `{path}` exists; pass --overwrite (overwrite=True) to replace it"

@@ -23,6 +23,7 @@ import json
 import math
 import shutil
 import sys
+import typing
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,7 @@ from typing import Any
 import encircle
 from encircle import analysis, atomic, extras
 from encircle import config as schema
-from encircle.config import PERTURBATION_FIELDS, env_config
+from encircle.config import PERTURBATION_FIELDS, SEED_MAX, env_config
 from encircle.paper.scenarios import JOIN_SNAPSHOT_TIMES, PAPER_SCENARIOS
 from encircle.tables import markdown_table
 
@@ -221,10 +222,17 @@ EVAL_KEYWORDS = (
 COUNTED = {"n_pursuers": _count(1)}
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse's parser whose usage errors are one line, ``encircle COMMAND: error: ...``
+    (exit status 2), as every other failure of the command line: ``--help`` shows the usage.
+    Sub-commands' parsers are of this class too (argparse makes them of the parent's)."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="encircle", description="Self-organizing multi-agent target enclosing."
-    )
+    parser = Parser(prog="encircle", description="Self-organizing multi-agent target enclosing.")
     parser.add_argument("--version", action="version", version=encircle.__version__)
     commands = parser.add_subparsers(dest="command", required=True)
 
@@ -323,8 +331,19 @@ def _final_paths(files: list[Path], staging: Path, final: Path) -> list[Path]:
     return [final / f.relative_to(staging) for f in files]
 
 
+def _check_seeds(first: int, count: int = 1) -> None:
+    """Refuses seeds ``first .. first + count - 1`` past the engine's largest (argparse has
+    checked that they are >= 0)."""
+    if first + count - 1 > SEED_MAX:
+        raise encircle.ConfigError(
+            f"--seed = {first} must be at most {SEED_MAX - count + 1} (the engine's seeds are "
+            f"64-bit{f', and {count} episodes follow it' if count > 1 else ''})"
+        )
+
+
 def run_command(args: argparse.Namespace) -> list[Path]:
     """`encircle run`: one scenario into OUT/NAME."""
+    _check_seeds(args.seed)
     scenario = encircle.Scenario(args.scenario)
     if args.n_pursuers is not None:
         scenario = scenario.with_n_pursuers(args.n_pursuers)
@@ -359,11 +378,14 @@ def evaluate_command(args: argparse.Namespace) -> list[Path]:
     from tqdm import tqdm
 
     from encircle.learning import evaluation
+    from encircle.learning.experiment import check_episodes
 
     if args.out is not None:
         atomic.check_output_folder(args.out, overwrite=args.overwrite)
+    check_episodes("--episodes", args.episodes)
+    _check_seeds(args.seed, args.episodes)
     controller = evaluation.load_controller(args.controller, trust=args.trust_policy_file)
-    seeds = list(range(args.seed, args.seed + args.episodes))
+    seeds = range(args.seed, args.seed + args.episodes)
     episodes = env_config(
         "encircle eval",
         None,
@@ -440,6 +462,10 @@ def _toml_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise encircle.ConfigError(
+            f"the value {text[:20]!r}... nests arrays or tables too deeply for the TOML parser"
+        ) from None
 
 
 def train_command(args: argparse.Namespace) -> list[Path]:
@@ -582,6 +608,7 @@ def reproduce(args: argparse.Namespace) -> list[Path]:
     """Runs the four paper scenarios and writes a summary table next to their outputs."""
     from tqdm import tqdm
 
+    _check_seeds(args.seed)
     written: list[Path] = []
     rows = []
     with atomic.output_folder(args.out, overwrite=args.overwrite) as staging:

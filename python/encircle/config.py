@@ -19,6 +19,7 @@ from encircle._native import EnvConfig
 __all__ = [
     "FILTER_FIELDS",
     "PERTURBATION_FIELDS",
+    "SEED_MAX",
     "EnvConfig",
     "add_arguments",
     "env_config",
@@ -26,6 +27,9 @@ __all__ = [
     "from_arguments",
     "group",
 ]
+
+#: The largest seed of the engine's random streams (an unsigned 64-bit integer).
+SEED_MAX = 2**64 - 1
 
 
 def group(name: str) -> tuple[str, ...]:

@@ -37,6 +37,8 @@ from encircle import _native
 from encircle._native import law_names
 from encircle.analysis import wilson_interval  # re-exported: users import it from here
 from encircle.config import FILTER_FIELDS, PERTURBATION_FIELDS, EnvConfig, env_config, group
+from encircle.exceptions import PolicyError, UnknownOptionError
+from encircle.learning.experiment import check_episodes
 
 __all__ = [
     "Controller",
@@ -79,14 +81,12 @@ def load_controller(spec: str, *, trust: bool = False) -> Controller:
     if spec in law_names():
         return Controller(spec)
     path = Path(spec)
-    if not path.exists():
-        from encircle.exceptions import UnknownOptionError
-
+    # An empty name is the path `.`, which exists.
+    if not spec or not path.exists():
         raise UnknownOptionError(
             f"unknown controller `{spec}`; expected one of: {', '.join(law_names())}, or a policy "
             "saved by encircle.learning.training (NAME.safetensors with NAME.json beside it)"
         )
-    from encircle.exceptions import PolicyError
     from encircle.learning.policy import load_policy
 
     policy = load_policy(path, trust=trust)
@@ -134,7 +134,8 @@ def run_episodes(
     threads: int | None = None,
     **changes: Any,
 ) -> list[EpisodeRecord]:
-    """Runs one episode per seed and returns their records, in seed order.
+    """Runs one episode per seed and returns their records, in seed order (a ``range`` of
+    seeds is never materialised; more episodes than :func:`check_episodes` allows are refused).
 
     The episodes are those of ``config`` (an :class:`encircle.EnvConfig`, default the
     defaults) with the keywords ``changes`` applied: its scenario, ``n_pursuers``, ``params``,
@@ -148,6 +149,7 @@ def run_episodes(
     episodes just finished. ``threads`` are the engine's worker threads, as for
     :class:`encircle.BatchEnv` (a training run passes its ``env_threads``).
     """
+    check_episodes("episodes", len(seeds))
     episodes = env_config("run_episodes", config, changes)
     records: list[EpisodeRecord] = []
     for start in range(0, len(seeds), batch):

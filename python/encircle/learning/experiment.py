@@ -4,7 +4,7 @@ An experiment file has these parts (every key is optional; unknown keys are erro
 the key; the defaults are the fields' defaults below, stated nowhere else)::
 
     timesteps = 2_000_000        # the budget in pursuer-decisions, per training seed
-    seeds = [0, 1, 2]            # training seeds, one policy each
+    seeds = [0, 1, 2]            # training seeds, one policy each (0 .. 2**32 - 1)
     checkpoints = 4              # safe-format checkpoints during a run (0: none)
     torch_threads = 1            # torch's intra-op threads
     update_threads = 2           # torch's threads during the PPO update (absent: torch_threads)
@@ -31,7 +31,9 @@ the key; the defaults are the fields' defaults below, stated nowhere else)::
 
 The evaluation seeds are held out from training: a training seed ``s`` starts environment
 ``e`` from the random stream ``(s, e)``, an evaluation episode with seed ``k`` from
-``(k, 0)``, so a training seed inside the evaluation range is refused.
+``(k, 0)``, so a training seed inside the evaluation range is refused. Episode counts (here,
+a sweep's ``[heldout]``, ``encircle eval --episodes``) are counted against the memory limit
+before anything runs (:func:`check_episodes`).
 """
 
 from __future__ import annotations
@@ -45,8 +47,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from encircle.config import EnvConfig
-from encircle.exceptions import ConfigError, UnknownKeywordError
+from encircle._native import memory_limit
+from encircle.config import SEED_MAX, EnvConfig
+from encircle.exceptions import ConfigError, ResourceError, UnknownKeywordError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -54,10 +57,12 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 __all__ = [
+    "RECORD_BYTES",
     "ControllerTable",
     "EvaluationTable",
     "Experiment",
     "PPOTable",
+    "check_episodes",
     "load_experiment",
 ]
 
@@ -65,6 +70,32 @@ MODES = ("residual", "direct")
 ACTIVATIONS = ("Tanh", "ReLU")
 #: How the policy reads the neighbour slots (:mod:`encircle.learning.encoders`).
 ENCODERS = ("flatten", "deepsets")
+#: The largest training seed: SB3 seeds numpy's global generator with it, whose seeds are
+#: unsigned 32-bit integers.
+TRAINING_SEED_MAX = 2**32 - 1
+#: The largest budget: TensorBoard's step counter (and numpy's) is a signed 64-bit integer.
+BUDGET_MAX = 2**63 - 1
+
+
+#: Bytes that one episode may hold until its report is written: its record (about 0.5 KB),
+#: its JSON row (about 1 KB) and that row's text (about 0.6 KB), measured with tracemalloc and
+#: rounded up to leave room for a schedule's re-enclosing times.
+RECORD_BYTES = 4096
+
+
+def check_episodes(key: str, episodes: int) -> None:
+    """Raises :class:`encircle.ResourceError` if `episodes` episodes (the value of the setting
+    `key`) would hold more memory in their records than the limit
+    (:func:`encircle.memory_limit`), before any episode runs."""
+    limit = memory_limit()
+    need = episodes * RECORD_BYTES
+    if need > limit:
+        raise ResourceError(
+            f"{key} = {episodes} episodes would hold {need} bytes ({need / 2**30:.1f} GiB) of "
+            f"records at {RECORD_BYTES} bytes each, more than the limit of {limit} bytes "
+            f"({limit / 2**30:.1f} GiB), so at most {limit // RECORD_BYTES} episodes; the limit "
+            "is set by encircle.set_memory_limit or ENCIRCLE_MAX_BYTES"
+        )
 
 
 @dataclass(frozen=True)
@@ -190,10 +221,12 @@ class EvaluationTable:
         _at_least("evaluation.episodes", self.episodes, 0)
         _at_least("evaluation.interval", self.interval, 0)
         _at_least("evaluation.batch", self.batch, 1)
+        check_episodes("evaluation.episodes", self.episodes)
+        _seed_range("evaluation", self.first_seed, self.episodes)
 
     @property
-    def seeds(self) -> list[int]:
-        return list(range(self.first_seed, self.first_seed + self.episodes))
+    def seeds(self) -> range:
+        return range(self.first_seed, self.first_seed + self.episodes)
 
 
 #: What the training environment keeps of the per-pursuer metrics: training reads only the
@@ -238,11 +271,14 @@ class Experiment:
             _at_least("update_threads", self.update_threads, 1)
         if (
             not self.seeds
-            or any(s < 0 for s in self.seeds)
+            or any(not 0 <= s <= TRAINING_SEED_MAX for s in self.seeds)
             or len(set(self.seeds)) < len(self.seeds)
         ):
-            raise ConfigError(f"seeds = {self.seeds!r} must be distinct whole numbers >= 0")
-        held_out = set(self.evaluation.seeds).intersection(self.seeds)
+            raise ConfigError(
+                f"seeds = {self.seeds!r} must be distinct whole numbers in 0..{TRAINING_SEED_MAX}"
+                " (SB3 seeds numpy with them, whose seeds are 32-bit)"
+            )
+        held_out = [s for s in self.seeds if s in self.evaluation.seeds]
         if held_out:
             first = self.evaluation.first_seed
             raise ConfigError(
@@ -261,6 +297,11 @@ class Experiment:
                 f"ppo.batch_size = {self.ppo.batch_size} must divide the rollout of "
                 f"ppo.n_steps x slots = {self.ppo.n_steps} x {self.slots} = {rollout}"
             )
+        if self.budget > BUDGET_MAX:
+            raise ConfigError(
+                f"timesteps = {self.timesteps} rounded up to whole rollouts of {rollout} must be "
+                f"at most {BUDGET_MAX} (TensorBoard counts steps in a signed 64-bit integer)"
+            )
 
     @property
     def slots(self) -> int:
@@ -276,7 +317,8 @@ class Experiment:
     @property
     def budget(self) -> int:
         """``timesteps`` rounded up to whole rollouts: what a run actually trains."""
-        return math.ceil(self.timesteps / self.rollout) * self.rollout
+        # Whole numbers throughout: a float quotient overflows past 1e308.
+        return -(-self.timesteps // self.rollout) * self.rollout
 
     def to_dict(self) -> dict[str, Any]:
         """The plain form that :meth:`from_dict` reads back (for sidecars and sweeps)."""
@@ -349,15 +391,24 @@ class Experiment:
 
 def read_toml(path: Path, what: str) -> dict[str, Any]:
     """The tables of the TOML file `path` (an experiment or a sweep file: `what`), or a
-    ConfigError naming the file and why it cannot be read."""
+    ConfigError naming the file and why it cannot be read (unreadable, not UTF-8, not TOML,
+    nested too deeply for the parser)."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ConfigError(f"cannot read the {what} file `{path}`: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(
+            f"the {what} file `{path}` is not UTF-8 text (byte {err.start}): TOML is UTF-8"
+        ) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"`{path}` is not valid TOML: {err}") from None
+    except RecursionError:
+        raise ConfigError(
+            f"`{path}` nests arrays or tables too deeply for the TOML parser"
+        ) from None
 
 
 def load_experiment(path: str | Path) -> Experiment:
@@ -415,6 +466,15 @@ def _typed(value: Any, hint: Any, key: str) -> Any:
     if not ok:
         raise ConfigError(f"{key} = {value!r} must be a {hint.__name__}")
     return float(value) if hint is float else value
+
+
+def _seed_range(table: str, first: int, episodes: int) -> None:
+    """Refuses episode seeds ``first .. first + episodes - 1`` past the engine's largest."""
+    if first + episodes - 1 > SEED_MAX:
+        raise ConfigError(
+            f"{table}.first_seed + {table}.episodes - 1 = {first + episodes - 1} must be at most "
+            f"{SEED_MAX} (the engine's seeds are 64-bit)"
+        )
 
 
 def _at_least(key: str, value: int, minimum: int) -> None:

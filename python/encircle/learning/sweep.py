@@ -68,6 +68,8 @@ from encircle.learning.experiment import (
     Experiment,
     _check_fields,
     _refuse_unknown,
+    _seed_range,
+    check_episodes,
     load_experiment,
     read_toml,
 )
@@ -80,6 +82,8 @@ BASELINES = ("sliding-mode", "no-avoidance", "remedied")
 #: Folder names inside OUT that a variant may not take.
 RESERVED = ("baselines", "tune")
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+#: The longest variant name: a folder name, well under the file systems' 255 bytes.
+NAME_MAX = 100
 
 
 @dataclass(frozen=True)
@@ -102,14 +106,16 @@ class HeldOut:
             raise ConfigError(f"heldout.episodes = {self.episodes!r} must be >= 1")
         if self.batch < 1:
             raise ConfigError(f"heldout.batch = {self.batch!r} must be >= 1")
+        check_episodes("heldout.episodes", self.episodes)
+        _seed_range("heldout", self.first_seed, self.episodes)
         if not self.radii or any(not (math.isfinite(r) and r > 0) for r in self.radii):
             raise ConfigError(f"heldout.radii = {self.radii!r} must be radii [m], finite and > 0")
         if len(set(self.radii)) < len(self.radii):
             raise ConfigError(f"heldout.radii = {self.radii!r} must be distinct")
 
     @property
-    def seeds(self) -> list[int]:
-        return list(range(self.first_seed, self.first_seed + self.episodes))
+    def seeds(self) -> range:
+        return range(self.first_seed, self.first_seed + self.episodes)
 
 
 @dataclass(frozen=True)
@@ -143,10 +149,11 @@ class Sweep:
             raise ConfigError("a sweep needs at least one [[variant]] (name and set)")
         names = [v.name for v in self.variants]
         for name in names:
-            if not NAME.fullmatch(name) or name in RESERVED:
+            if not NAME.fullmatch(name) or name in RESERVED or len(name) > NAME_MAX:
                 raise ConfigError(
                     f"variant.name = {name!r} must be a folder name (letters, digits, '.', '_', "
-                    f"'-'; not starting with '.' or '-') other than {', '.join(RESERVED)}"
+                    f"'-'; not starting with '.' or '-'; at most {NAME_MAX} characters) other "
+                    f"than {', '.join(RESERVED)}"
                 )
         if len(set(names)) < len(names):
             raise ConfigError(f"variant names {names!r} must be distinct")
@@ -170,8 +177,8 @@ class Sweep:
             raise ConfigError(f"max_concurrent = {self.max_concurrent!r} must be >= 0")
         if self.bootstrap_reps < 1:
             raise ConfigError(f"bootstrap_reps = {self.bootstrap_reps!r} must be >= 1")
-        test = set(self.heldout.seeds)
-        clash = sorted(test.intersection(self.seeds))
+        test = self.heldout.seeds
+        clash = sorted(s for s in self.seeds if s in test)
         if clash:
             raise ConfigError(
                 f"training seed(s) {clash} are among the held-out seeds {_range(self.heldout)}: "
@@ -188,8 +195,7 @@ class Sweep:
                 exp = base.with_changes({**v.set, "seeds": list(self.seeds)})
             except ConfigError as err:
                 raise type(err)(f"variant {v.name!r}: {err}") from None
-            clash = sorted(test.intersection(exp.evaluation.seeds))
-            if clash:
+            if _overlap(test, exp.evaluation.seeds):
                 raise ConfigError(
                     f"variant {v.name!r}: its [evaluation] seeds {exp.evaluation.first_seed}.."
                     f"{exp.evaluation.first_seed + exp.evaluation.episodes - 1} select the best "
@@ -309,6 +315,11 @@ def _variant(data: dict[str, Any], i: int, base_dir: Path | None) -> Variant:
 def _relative(spec: str, base_dir: Path | None) -> Path:
     path = Path(spec)
     return path if path.is_absolute() or base_dir is None else base_dir / path
+
+
+def _overlap(a: range, b: range) -> bool:
+    """Whether the seed ranges (step 1) `a` and `b` share a seed."""
+    return max(a.start, b.start) < min(a.stop, b.stop)
 
 
 def _range(heldout: HeldOut) -> str:
@@ -550,19 +561,60 @@ def load_results(out: Path) -> tuple[dict[str, Any], dict[str, Any], list[dict[s
     plan_path = out / "sweep.json"
     if not plan_path.exists():
         raise ConfigError(f"`{out}` holds no sweep.json: it is not the output of a sweep")
-    plan = json.loads(plan_path.read_text())
+    plan = _read_json(plan_path)
+    _check_plan(plan, plan_path)
     baselines = {}
     for name in plan["baselines"]:
         path = out / "baselines" / f"{name}.json"
         if path.exists():
-            baselines[name] = json.loads(path.read_text())
+            baselines[name] = _read_json(path)
     trials = []
     for v in plan["variants"]:
         for seed in plan["seeds"]:
             path = out / v["name"] / f"s{seed}" / "heldout.json"
             if path.exists():
-                trials.append(json.loads(path.read_text()))
+                trials.append(_read_json(path))
     return plan, baselines, trials
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    """The JSON object in `path`, or a ConfigError saying why the file is not one."""
+    try:
+        data = json.loads(path.read_bytes())
+    except (ValueError, RecursionError) as err:  # JSON, UTF-8 or nesting
+        raise ConfigError(f"`{path}` is not a JSON file written by a sweep: {err}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"`{path}` holds a {type(data).__name__}, not a sweep's JSON object")
+    return data
+
+
+def _check_plan(plan: dict[str, Any], path: Path) -> None:
+    """Refuses a ``sweep.json`` that :meth:`Sweep.plan` cannot have written: the report reads
+    its held-out table, base experiment, seeds, baselines and variants (whose names are
+    folders under OUT)."""
+    missing = {"seeds", "heldout", "baselines", "bootstrap_reps", "base", "variants"} - set(plan)
+    try:
+        if missing:
+            raise ConfigError(f"it lacks {', '.join(sorted(missing))}")
+        _fields(Sweep, {k: plan[k] for k in ("seeds", "baselines", "bootstrap_reps")}, "")
+        if not isinstance(plan["heldout"], dict):
+            raise ConfigError("heldout must be a table")
+        HeldOut(**_fields(HeldOut, plan["heldout"], "heldout."))
+        Experiment.from_dict(plan["base"])
+        variants = plan["variants"]
+        if not isinstance(variants, list) or not all(
+            isinstance(v, dict)
+            and isinstance(v.get("name"), str)
+            and NAME.fullmatch(v["name"])
+            and isinstance(v.get("set"), dict)
+            and isinstance(v.get("note"), str)
+            for v in variants
+        ):
+            raise ConfigError("variants must be a list of tables with a name, set and note")
+        if any(s < 0 for s in plan["seeds"]) or not set(plan["baselines"]) <= set(law_names()):
+            raise ConfigError("seeds must be >= 0 and baselines the engine's laws")
+    except ConfigError as err:
+        raise ConfigError(f"`{path}` is not a plan written by a sweep: {err}") from None
 
 
 def _min_distances(result: dict[str, Any]) -> np.ndarray:
