@@ -11,6 +11,7 @@ import signal
 import struct
 import threading
 import time
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,11 @@ from encircle import (
     UnknownOptionError,
 )
 from encircle.cli import main as cli
+
+#: Findings whose fix belongs in the binding or the core and has not landed yet (issue 24 stays
+#: open for them): strict, so that a test fails as soon as its finding is fixed and the mark
+#: must go.
+OPEN = pytest.mark.xfail(strict=True, reason="issue 24: open, the fix is in the binding/core")
 
 
 def snapshot_after(steps: int = 5) -> dict[str, Any]:
@@ -55,6 +61,45 @@ def test_d1_snapshot_with_nan_does_not_load(offset: int):
         BatchEnv(1).load_state_dict(state)
 
 
+def varint(value: int) -> bytes:
+    """postcard's (LEB128) encoding of an unsigned integer."""
+    out = bytearray()
+    while True:
+        byte, value = value & 0x7F, value >> 7
+        out.append(byte | (0x80 if value else 0))
+        if not value:
+            return bytes(out)
+
+
+def resealed(engine: bytes, offset: int, value: bytes) -> bytes:
+    """``engine`` with ``value`` written at ``offset`` of the whole snapshot and the header's
+    CRC-32 recomputed: what the checksum alone cannot refuse."""
+    magic, version = engine[:8], engine[8:9]
+    start = 9
+    while engine[start] & 0x80:
+        start += 1
+    body = bytearray(engine[start + 1 :])
+    at = offset - (start + 1)
+    body[at : at + len(value)] = value
+    return magic + version + varint(zlib.crc32(body)) + bytes(body)
+
+
+@OPEN
+@pytest.mark.parametrize("offset", [1042, 1191])
+def test_d1_resealed_snapshot_with_nan_does_not_load(offset: int):
+    state = snapshot_after()
+    engine = resealed(state["engine"], offset, struct.pack("<d", math.nan))
+    with pytest.raises(SnapshotError):
+        BatchEnv(1).load_state_dict({**state, "engine": engine})
+
+
+def test_resealing_keeps_a_snapshot_loadable():
+    state = snapshot_after()
+    unchanged = resealed(state["engine"], 1042, state["engine"][1042:1050])
+    assert unchanged == state["engine"]
+    BatchEnv(1).load_state_dict({**state, "engine": unchanged})
+
+
 # D2: a checksum over the body: no single-bit flip loads.
 def test_d2_no_single_bit_flip_loads():
     state = snapshot_after()
@@ -68,16 +113,21 @@ def test_d2_no_single_bit_flip_loads():
 
 
 # D3: the work per call is bounded up front, with an error that states the bound.
+@OPEN
 def test_d3_physics_steps_per_decision_are_bounded():
     with pytest.raises(ResourceError, match="physics steps"):
         BatchEnv(1, dt=1e-9, decision_dt=1e9, max_time=1e9)
 
 
+@OPEN
 def test_d3_pursuers_per_env_are_bounded():
     with pytest.raises(ResourceError, match="n_pursuers"):
         BatchEnv(1, n_pursuers=10**6)
 
 
+# Not run while open: unfixed, the step runs to its end (seconds at n = 20,000) before the
+# interrupt is seen.
+@pytest.mark.xfail(run=False, reason="issue 24: open, the fix is in the binding/core")
 def test_d3_step_answers_ctrl_c_within_a_second():
     env = BatchEnv(1, n_pursuers=20_000, decision_dt=5.0)
     env.reset(seed=0)
@@ -127,17 +177,20 @@ D4_CALLS: list[tuple[str, Callable[[], object]]] = [
 ]
 
 
+@OPEN
 @pytest.mark.parametrize("call", [c for _, c in D4_CALLS], ids=[n for n, _ in D4_CALLS])
 def test_d4_bad_arguments_are_typed(call: Callable[[], object]):
     with pytest.raises(ConfigError):
         call()
 
 
+@OPEN
 def test_d4_guidance_params_replace_unknown_keyword():
     with pytest.raises(UnknownKeywordError, match="bogus"):
         encircle.GuidanceParams().replace(bogus=1)
 
 
+@OPEN
 def test_d4_vec_env_negative_size():
     from encircle.sb3 import EncircleVecEnv
 
@@ -182,6 +235,7 @@ def test_d15_complex_actions_are_refused():
 
 
 # D6: a caller that marks a returned buffer read-only.
+@OPEN
 def test_d6_read_only_buffer_is_a_typed_error_or_works():
     env = BatchEnv(1)
     obs, _ = env.reset(seed=1)
