@@ -196,7 +196,7 @@ def _panic(message: str) -> None: ...
 _ControlName = Literal["analytic", "residual", "direct"]
 _CollisionName = Literal["terminate", "end", "penalize"]
 _AutoresetName = Literal["same-step", "disabled"]
-_FilterName = Literal["reciprocal", "worst-case"]
+_FilterName = Literal["reciprocal", "worst-case", "priority"]
 
 @final
 class EnvConfig:

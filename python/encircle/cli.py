@@ -308,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     evaluate.add_argument(
         "--safety-filter",
-        choices=("none", "reciprocal", "worst-case"),
+        choices=("none", "reciprocal", "worst-case", "priority"),
         help="the decentralised safety filter applied to the controller's acceleration "
         "(docs/safety.md), default none",
     )

@@ -29,7 +29,7 @@ _OBJECTS = ("params", "control", "target_motion", "obstacles", "schedule")
 _CHOICES = {
     "on_collision": ("terminate", "end", "penalize"),
     "residual_base": ("saturated", "demand"),
-    "safety_filter": ("none", "reciprocal", "worst-case"),
+    "safety_filter": ("none", "reciprocal", "worst-case", "priority"),
     "law": ("sliding-mode", "circular-formation"),
     "metrics": ("full", "light"),
 }

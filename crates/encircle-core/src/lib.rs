@@ -16,6 +16,7 @@
 //! | [`guidance`] | the sliding-mode law, its no-avoidance variant and its remedies |
 //! | [`formation`] | the circular-formation law of Sepulchre, Paley & Leonard (a second baseline) |
 //! | [`safety`] | the decentralised escape-circle safety filter |
+//! | [`recoverable`] | whether a start can still be kept collision-free (proof and certificate) |
 //! | [`obstacles`] | dynamic obstacles: discs on lines or circles, their random draw |
 //! | [`sensing`] | what each pursuer perceives: sensing noise, dropout, delay |
 //! | [`actuator`] | the first-order actuator lag on the lateral acceleration |
@@ -57,6 +58,7 @@ pub mod limits;
 pub mod metrics;
 pub mod neighbours;
 pub mod obstacles;
+pub mod recoverable;
 pub mod reward;
 pub mod safety;
 pub mod scenario;

@@ -72,6 +72,36 @@
 //!   (a one-sided head-on that the reciprocal kind loses, in the tests), but its set is empty
 //!   far more often.
 //!
+//! - [`FilterKind::Priority`] (off unless chosen; for swarms): the pair splits the condition
+//!   unevenly by lateral order, `v beta_i G_i >= -w_i gamma_dt h` with
+//!   `w_i = 1/2 + (1/2 - w_min) tanh(l_i / L)`, `l_i = (t_i + t_j) x (p_j - p_i) / 2` [m] the
+//!   neighbour's offset to the left of the pair's mean heading, `w_min` = [`PRIORITY_FLOOR`]
+//!   = 0.25 and `L` = [`PRIORITY_SCALE`] = 10 m. The pursuer on the right takes the larger
+//!   share of the allowed decrease, i.e. it is the freer one; for the paper's clockwise swarm
+//!   (target on every pursuer's right) that is the one nearer the target, so a pursuer already
+//!   on the circle keeps its orbit more and one arriving from outside yields more. The neighbour
+//!   computes `l_j = -l_i` and tanh is odd, so `w_i + w_j = 1` (to round-off), as for the
+//!   halves; escaping (`beta_i = 0`) still meets `0 >= -w_i gamma_dt h` whenever h >= 0, so the
+//!   feasibility argument above holds unchanged. Needs no target position: the order comes from
+//!   the sensed states alone.
+//!
+//! # When the filter is guaranteed collision-free
+//!
+//! For the reciprocal and priority kinds: let every pursuer share v and a_max and run the
+//! filter with the same configuration, and consider continuous time (dt -> 0). For a pair
+//! within the sensing range whose two constraints hold (neither step infeasible), the shares
+//! add up to the pair's condition `h' >= -gamma h`, so `h(t) >= h(t_0) e^(-gamma (t - t_0))`;
+//! where the pair switches between its right and left barrier the larger one is kept, so the
+//! union stays >= 0. And h >= 0 implies a distance >= D now (the escape starts where the
+//! pursuers are). So the pair never comes closer than D provided (1) it had h >= 0 when it
+//! entered the sensing range, which holds whatever the geometry when the range is at least
+//! `4 R + D + 2 v dt` (h >= d - 4 R - D for either sense; 134 m with the defaults), and (2)
+//! neither pursuer takes an infeasible step while the pair is sensed. (2) can fail only for a
+//! pursuer whose pairs use opposite senses (the count is reported as infeasible steps). In
+//! discrete time the condition is imposed once per held step, so h can dip by the
+//! second-order error of one step. Not covered: neighbours that do not run the filter (use
+//! [`FilterKind::WorstCase`]).
+//!
 //! Either way each constraint is a half-line in the one input a: with the right-hand side rhs,
 //! `-turn (v G_i / a_max) a >= rhs - v G_i`. The filter intersects them with `[-a_max, a_max]`
 //! in closed form (no QP) and returns the point of that interval closest to `a_nom`. When the intersection is empty it takes the least violation: the
@@ -119,17 +149,22 @@ pub enum FilterKind {
     Reciprocal,
     /// Each pursuer takes all, against the neighbour's worst acceleration in `[-a_max, a_max]`.
     WorstCase,
+    /// The pair splits the condition by lateral order: the pursuer on the right of the pair's
+    /// mean heading takes the larger share of the allowed decrease (see "Priority by lateral
+    /// order" in the module docs). Off unless chosen.
+    Priority,
 }
 
 impl FilterKind {
     /// The names accepted by [`FilterKind::parse`].
-    pub const NAMES: [&'static str; 2] = ["reciprocal", "worst-case"];
+    pub const NAMES: [&'static str; 3] = ["reciprocal", "worst-case", "priority"];
 
-    /// Parses `"reciprocal"` or `"worst-case"`.
+    /// Parses one of [`FilterKind::NAMES`].
     pub fn parse(name: &str) -> Result<Self> {
         match name {
             "reciprocal" => Ok(Self::Reciprocal),
             "worst-case" => Ok(Self::WorstCase),
+            "priority" => Ok(Self::Priority),
             _ => Err(EncircleError::UnknownOption {
                 what: "safety filter kind".into(),
                 value: name.into(),
@@ -143,6 +178,7 @@ impl FilterKind {
         match self {
             Self::Reciprocal => "reciprocal",
             Self::WorstCase => "worst-case",
+            Self::Priority => "priority",
         }
     }
 }
@@ -242,10 +278,17 @@ fn branch(
     turn: f64,
 ) -> Constraint {
     let angles = PairAngles::new(own, own.heading.sin_cos(), other);
-    branch_of(config, own, other, &angles, speed, accel_max, decay, turn)
+    let share = match config.kind {
+        FilterKind::Priority => priority_share(own, angles.own, other, angles.other),
+        FilterKind::Reciprocal | FilterKind::WorstCase => 0.5,
+    };
+    branch_of(
+        config, own, other, &angles, speed, accel_max, decay, turn, share,
+    )
 }
 
-/// [`branch`] with the pair's trigonometry given.
+/// [`branch`] with the pair's trigonometry given; `share` is own's share of the allowed
+/// decrease under [`FilterKind::Priority`] (unused by the other kinds).
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn branch_of(
@@ -257,6 +300,7 @@ fn branch_of(
     accel_max: f64,
     decay: f64,
     turn: f64,
+    share: f64,
 ) -> Constraint {
     let radius = speed * speed / accel_max;
     let (si, ci) = angles.own;
@@ -288,6 +332,7 @@ fn branch_of(
     let rhs = match config.kind {
         FilterKind::Reciprocal => -0.5 * decay * barrier,
         FilterKind::WorstCase => -decay * barrier + 2.0 * speed * g_other.max(0.0),
+        FilterKind::Priority => -share * decay * barrier,
     };
     // v G_i beta_i >= rhs with beta_i = 1 - turn a / a_max.
     Constraint {
@@ -295,6 +340,32 @@ fn branch_of(
         bound: rhs - speed * g_own,
         barrier,
     }
+}
+
+/// The smallest share [`FilterKind::Priority`] gives a pursuer: the one that yields still
+/// takes this much of the pair's allowed decrease, so that it can approach (with 0 it may
+/// never, measured: pursuers hovered at the sensing range outside the circle).
+pub const PRIORITY_FLOOR: f64 = 0.25;
+
+/// The lateral offset [m] over which [`FilterKind::Priority`]'s share moves from even to
+/// nearly [`PRIORITY_FLOOR`] : 1 - [`PRIORITY_FLOOR`] (tanh(1) = 0.76 of the way at one scale).
+pub const PRIORITY_SCALE: f64 = 10.0;
+
+/// Own's share `w` in `[PRIORITY_FLOOR, 1 - PRIORITY_FLOOR]` of the pair's allowed decrease
+/// under [`FilterKind::Priority`]: `w = 1/2 + (1/2 - w_min) tanh(l / L)` with the lateral
+/// offset `l = (t_i + t_j) x (p_j - p_i) / 2` [m] (positive when the neighbour is on the left
+/// of the pair's mean heading), `w_min` = [`PRIORITY_FLOOR`] and `L` = [`PRIORITY_SCALE`].
+/// The neighbour computes `-l`, and tanh is odd, so the two shares add up to 1 (to round-off).
+#[inline]
+fn priority_share(
+    own: &PursuerState,
+    (si, ci): (f64, f64),
+    other: &PursuerState,
+    (sj, cj): (f64, f64),
+) -> f64 {
+    let (dx, dy) = (other.x - own.x, other.y - own.y);
+    let lateral = 0.5 * (dy * (ci + cj) - dx * (si + sj));
+    0.5 + (0.5 - PRIORITY_FLOOR) * (lateral / PRIORITY_SCALE).tanh()
 }
 
 /// Within this many metres the right escape wins a tie with the left one, so that symmetric
@@ -335,13 +406,41 @@ fn constraint_of(
     decay: f64,
 ) -> Constraint {
     let angles = PairAngles::new(own, own_sin_cos, other);
-    let right = branch_of(config, own, other, &angles, speed, accel_max, decay, -1.0);
-    let left = branch_of(config, own, other, &angles, speed, accel_max, decay, 1.0);
+    let share = match config.kind {
+        FilterKind::Priority => priority_share(own, own_sin_cos, other, angles.other),
+        FilterKind::Reciprocal | FilterKind::WorstCase => 0.5,
+    };
+    let branch = |turn| {
+        branch_of(
+            config, own, other, &angles, speed, accel_max, decay, turn, share,
+        )
+    };
+    let (right, left) = (branch(-1.0), branch(1.0));
     if left.barrier > right.barrier + TIE {
         left
     } else {
         right
     }
+}
+
+/// The pair's escape-circle barrier h [m] (see the module docs): the larger of the right and
+/// the left escape's `| |c_i - c_j| - 2 R |sin((chi_i - chi_j) / 2)| | - margin`, with
+/// `R = speed^2 / accel_max` [m]; h >= 0 exactly when both escaping in that sense keeps the
+/// pair at least `margin` [m] apart. Symmetric in the pair.
+pub fn escape_barrier(
+    i: &PursuerState,
+    j: &PursuerState,
+    speed: f64,
+    accel_max: f64,
+    margin: f64,
+) -> f64 {
+    let config = SafetyFilter {
+        margin,
+        ..SafetyFilter::default()
+    };
+    let angles = PairAngles::new(i, i.heading.sin_cos(), j);
+    let branch = |turn| branch_of(&config, i, j, &angles, speed, accel_max, 0.0, turn, 0.5).barrier;
+    branch(-1.0).max(branch(1.0))
 }
 
 /// The escape-circle barrier of the pursuer against an obstacle `disc` in the sense `turn`
@@ -606,7 +705,15 @@ mod tests {
 
     /// Unfiltered, the pursuers collide; all filtered, they keep more than the margin.
     fn assert_filter_separates(start: &[PursuerState], nominal: &[f64]) {
-        let config = SafetyFilter::default();
+        assert_kind_separates(FilterKind::Reciprocal, start, nominal);
+    }
+
+    /// [`assert_filter_separates`] with the filter of kind `kind`.
+    fn assert_kind_separates(kind: FilterKind, start: &[PursuerState], nominal: &[f64]) {
+        let config = SafetyFilter {
+            kind,
+            ..SafetyFilter::default()
+        };
         let none = vec![false; start.len()];
         let all = vec![true; start.len()];
         let (unfiltered, _) = encounter(&config, start, nominal, &none, 3.0);
@@ -652,6 +759,112 @@ mod tests {
             })
             .collect();
         assert_filter_separates(&start, &[0.0; 3]);
+    }
+
+    /// The constructed encounters of the reciprocal kind under the priority split.
+    #[test]
+    fn priority_separates_the_constructed_encounters() {
+        constructed_encounters(FilterKind::Priority);
+    }
+
+    /// Head-on, crossing, overtaking (the paper's dive) and three-way, all filtered by `kind`.
+    fn constructed_encounters(kind: FilterKind) {
+        assert_kind_separates(kind, &[at(0.0, 0.0, 0.0), at(60.0, 0.0, PI)], &[0.0, 0.0]);
+        assert_kind_separates(
+            kind,
+            &[at(0.0, -40.0, PI / 2.0), at(-40.0, 0.0, 0.0)],
+            &[0.0, 0.0],
+        );
+        let (ahead, behind): (f64, f64) = (-0.3, 0.0);
+        let diving = at(140.0 * ahead.cos(), 140.0 * ahead.sin(), ahead + PI + 0.3);
+        let orbiting = at(100.0 * behind.cos(), 100.0 * behind.sin(), -PI / 2.0);
+        assert_kind_separates(kind, &[diving, orbiting], &[0.0, -16.0]);
+        let three: Vec<_> = (0..3)
+            .map(|k| {
+                let a = PI / 2.0 + 2.0 * PI * f64::from(k) / 3.0;
+                at(28.0 * a.cos(), 28.0 * a.sin(), a + PI)
+            })
+            .collect();
+        assert_kind_separates(kind, &three, &[0.0; 3]);
+    }
+
+    /// Clockwise on the circle of radius r [m] at the angle `angle` [rad] about the origin.
+    fn on_circle(r: f64, angle: f64) -> PursuerState {
+        at(r * angle.cos(), r * angle.sin(), angle - PI / 2.0)
+    }
+
+    /// Neighbours on the circle r_d = 100 m at the spacing of 40 pursuers (15.7 m), each at
+    /// its orbit command -v^2 / r_d: no kind changes a command, and they keep their spacing.
+    #[test]
+    fn on_circle_neighbours_are_left_alone() {
+        let spacing = 2.0 * PI / 40.0;
+        let start: Vec<_> = (0..3)
+            .map(|k| on_circle(100.0, -spacing * f64::from(k)))
+            .collect();
+        let orbit = -V * V / 100.0;
+        for kind in [FilterKind::Reciprocal, FilterKind::Priority] {
+            let config = SafetyFilter {
+                kind,
+                ..Default::default()
+            };
+            for i in 0..3 {
+                let others: Vec<_> = (0..3).filter(|&j| j != i).map(|j| start[j]).collect();
+                let out = filter(&config, &start[i], V, orbit, A_MAX, DT, &others, &[]);
+                assert!(
+                    !out.intervened && out.barrier > 0.0,
+                    "{kind:?} {i}: {out:?}"
+                );
+            }
+            let (min, infeasible) = encounter(&config, &start, &[orbit; 3], &[true; 3], 3.0);
+            assert!(
+                min > 15.0 && infeasible == 0,
+                "{kind:?}: {min}, {infeasible}"
+            );
+        }
+    }
+
+    /// A pursuer 8 m outside the circle and 0.05 rad behind an orbiter dives onto the circle
+    /// at 0.1 rad: the orbiter (on the right of the pair, nearer the target) has priority, so
+    /// the priority split corrects its orbit command by a quarter less than the reciprocal one
+    /// (14.8 against 19.5 m/s^2), and the pair keeps the margin.
+    #[test]
+    fn priority_lets_the_inside_pursuer_keep_its_orbit() {
+        let orbiter = on_circle(100.0, 0.0);
+        let mut arriving = on_circle(108.0, 0.05);
+        arriving.heading -= 0.1;
+        let orbit = -V * V / 100.0;
+        let correction = |kind| {
+            let config = SafetyFilter {
+                kind,
+                ..Default::default()
+            };
+            let out = filter(&config, &orbiter, V, orbit, A_MAX, DT, &[arriving], &[]);
+            (out.accel - orbit).abs()
+        };
+        let (reciprocal, priority) = (
+            correction(FilterKind::Reciprocal),
+            correction(FilterKind::Priority),
+        );
+        assert!(priority < 0.8 * reciprocal, "{priority} vs {reciprocal}");
+        let share = |a: &PursuerState, b: &PursuerState| {
+            priority_share(a, a.heading.sin_cos(), b, b.heading.sin_cos())
+        };
+        assert!(share(&orbiter, &arriving) > 0.5 && share(&arriving, &orbiter) < 0.5);
+        let config = SafetyFilter {
+            kind: FilterKind::Priority,
+            ..Default::default()
+        };
+        let (min, infeasible) = encounter(
+            &config,
+            &[orbiter, arriving],
+            &[orbit, 0.0],
+            &[true; 2],
+            3.0,
+        );
+        assert!(
+            min > config.margin && infeasible == 0,
+            "{min}, {infeasible}"
+        );
     }
 
     /// Against a neighbour that does not filter, only the worst-case kind keeps the margin.
@@ -824,6 +1037,18 @@ mod tests {
             };
             let out = filter(&config, &at(0.0, 0.0, heading), V, a_nom, A_MAX, DT, &others, &[]);
             prop_assert!(out.accel.abs() <= A_MAX, "{}", out.accel);
+        }
+
+        /// The two shares of a pair add up to 1, so the pair's condition h' >= -gamma h holds
+        /// when both satisfy theirs, as under the reciprocal split.
+        #[test]
+        fn priority_shares_add_up_to_one(i in state(), j in state()) {
+            let share = |a: &PursuerState, b: &PursuerState| {
+                priority_share(a, a.heading.sin_cos(), b, b.heading.sin_cos())
+            };
+            let (wi, wj) = (share(&i, &j), share(&j, &i));
+            let allowed = PRIORITY_FLOOR..=1.0 - PRIORITY_FLOOR;
+            prop_assert!(allowed.contains(&wi) && (wi + wj - 1.0).abs() < 1e-15, "{wi} {wj}");
         }
 
         /// The result does not depend on the order of the neighbours, so a grid search and a
