@@ -48,7 +48,9 @@ from encircle import EnvConfig, GuidanceParams
 from encircle.evaluation import EpisodeRecord, load_controller, run_episodes, wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
-SIZES = (3, 6, 12, 20, 40)
+# n = 40 is left out of the default: the circular formation's all-to-all phase term costs
+# O(n^2 floor(n/2)) per step, and 20 of its episodes at n = 40 took over 7 min here.
+SIZES = (3, 6, 12, 20)
 FILTER_SIZES = (6, 20, 40)
 SEARCH_SEED = 0  # search seeds 0.. (the training seeds' range; never used held out)
 HELD_OUT_SEED = 10000  # held-out seeds 10000.. (docs/results.md's evaluation range)
