@@ -144,8 +144,9 @@ def test_bad_out_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     capsys.readouterr()
     assert cli.main(["run", "paper-six", "--out", str(tmp_path), *SHORT, "--overwrite"]) == 2
     assert "not a folder" in one_line_error(capsys)
-    assert cli.main(["run", "paper-six", "--out", str(a_file / "below"), *SHORT]) == 1
-    one_line_error(capsys)
+    # Under a regular file: bad input, refused before the run (issue 24, D13).
+    assert cli.main(["run", "paper-six", "--out", str(a_file / "below"), *SHORT]) == 2
+    assert "not a folder" in one_line_error(capsys)
 
 
 def test_oversized_run_is_refused_by_the_cli(
