@@ -1,8 +1,8 @@
 """Swarm study: classical controllers and safety filters from 3 to 40 pursuers.
 
-Runs controllers through encircle's public API (``encircle.evaluation.run_episodes``) on the
-built-in ``random-annulus`` episodes (annulus 200-700 m, r_d = 100 m, 120 s, collision radius
-5 m) at several swarm sizes n, on one engine thread. Two parts:
+Runs controllers through encircle's public API (``encircle.learning.evaluation.run_episodes``)
+on the built-in ``random-annulus`` episodes (annulus 200-700 m, r_d = 100 m, 120 s, collision
+radius 5 m) at several swarm sizes n, on one engine thread. Two parts:
 
 - ``baselines``: a small documented search for the best classical configuration at each n
   (candidates in :data:`CANDIDATES`), picked by the success rate (no collision and every
@@ -45,7 +45,12 @@ from typing import Any
 from tqdm import tqdm
 
 from encircle import EnvConfig, GuidanceParams
-from encircle.evaluation import EpisodeRecord, load_controller, run_episodes, wilson_interval
+from encircle.learning.evaluation import (
+    EpisodeRecord,
+    load_controller,
+    run_episodes,
+    wilson_interval,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 # n = 40 is left out of the default: the circular formation's all-to-all phase term costs

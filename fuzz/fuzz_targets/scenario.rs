@@ -6,8 +6,8 @@
 
 #![no_main]
 
-use encircle_core::scenario::Scenario;
 use encircle_core::kinematics::steps_for;
+use encircle_core::scenario::Scenario;
 use encircle_core::trajectory::{simulate, SimOptions};
 use libfuzzer_sys::fuzz_target;
 
