@@ -106,6 +106,6 @@ def test_index_taking_methods_raise_typed_errors_not_panics():
     ):
         with pytest.raises(ex.ConfigError, match="`env` = 5: must be < num_envs = 2"):
             call()
-    for bad in (-1, 2**70):
-        with pytest.raises(OverflowError):
+    for bad in (-1, 2**70, 1.5):
+        with pytest.raises(ex.ConfigError, match=r"`env` = .*: must be an int from 0"):
             env.summary(bad)

@@ -23,7 +23,6 @@ import encircle
 from encircle import (
     BatchEnv,
     ConfigError,
-    EncircleError,
     PolicyError,
     ResourceError,
     SnapshotError,
@@ -177,20 +176,17 @@ D4_CALLS: list[tuple[str, Callable[[], object]]] = [
 ]
 
 
-@OPEN
 @pytest.mark.parametrize("call", [c for _, c in D4_CALLS], ids=[n for n, _ in D4_CALLS])
 def test_d4_bad_arguments_are_typed(call: Callable[[], object]):
     with pytest.raises(ConfigError):
         call()
 
 
-@OPEN
 def test_d4_guidance_params_replace_unknown_keyword():
     with pytest.raises(UnknownKeywordError, match="bogus"):
         encircle.GuidanceParams().replace(bogus=1)
 
 
-@OPEN
 def test_d4_vec_env_negative_size():
     from encircle.sb3 import EncircleVecEnv
 
@@ -235,15 +231,16 @@ def test_d15_complex_actions_are_refused():
 
 
 # D6: a caller that marks a returned buffer read-only.
-@OPEN
-def test_d6_read_only_buffer_is_a_typed_error_or_works():
+def test_d6_read_only_buffer_is_a_typed_error():
     env = BatchEnv(1)
     obs, _ = env.reset(seed=1)
     obs.flags.writeable = False
-    try:
+    # The env writes into its buffers in place: a typed error naming the buffer, not a silent
+    # write into an array the caller froze.
+    with pytest.raises(ConfigError, match="`obs` was made read-only"):
         env.step(None)
-    except EncircleError:
-        pass
+    obs.flags.writeable = True
+    env.step(None)
 
 
 # D7: an unknown render mode.

@@ -21,7 +21,7 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyList, PyType};
 use pythonize::{depythonize, pythonize, Depythonizer};
 
-use crate::convert::repr_of;
+use crate::convert::{arg, repr_of};
 use crate::error::{PyEncircleError, PyEncircleResult};
 use crate::params::PyGuidanceParams;
 use crate::scenario::PyScenario;
@@ -154,7 +154,8 @@ pub fn build(
     let defaults = pythonize(py, &EnvConfig::default())?.cast_into::<PyDict>()?;
     let (mut scenario, mut params, mut control) = (None, None, None);
     for (key, value) in changes.iter() {
-        let name: String = key.extract()?;
+        // A key that is not a str is an unknown keyword too (`from_dict({1: 2})`).
+        let name: String = key.extract().unwrap_or_else(|_| repr_of(&key));
         let Some(field) = FIELDS.iter().find(|f| f.name == name) else {
             return Err(PyEncircleError(EncircleError::UnknownField {
                 owner: format!("{caller}()"),
@@ -300,8 +301,10 @@ macro_rules! env_config_methods {
 
             /// Parses TOML text written by `to_toml` or by hand (unknown keys are errors).
             #[staticmethod]
-            fn from_toml(text: &str) -> Result<Self, PyEncircleError> {
-                Ok(Self(EnvConfig::from_toml(text)?))
+            fn from_toml(
+                #[pyo3(from_py_with = arg::text)] text: String,
+            ) -> Result<Self, PyEncircleError> {
+                Ok(Self(EnvConfig::from_toml(&text)?))
             }
 
             /// The scenario that runs: `n_pursuers`, `params` and `dt` applied.

@@ -15,8 +15,10 @@ use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
 use pythonize::pythonize;
 
 use crate::config::{build, PyEnvConfig};
+use crate::convert::{arg, snapshot_data};
 use crate::error::{
-    concurrent_use_error, detached, internal_error, PyEncircleError, PyEncircleResult,
+    concurrent_use_error, detached, internal_error, read_only_buffer_error, PyEncircleError,
+    PyEncircleResult,
 };
 use crate::params::PyGuidanceParams;
 use crate::scenario::PyScenario;
@@ -76,20 +78,35 @@ impl Buffers {
 
     fn borrow<'py>(&self, py: Python<'py>) -> PyResult<Borrowed<'py>> {
         Ok(Borrowed {
-            obs: self.obs.bind(py).try_readwrite()?,
-            rewards: self.rewards.bind(py).try_readwrite()?,
-            terminated: self.terminated.bind(py).try_readwrite()?,
-            truncated: self.truncated.bind(py).try_readwrite()?,
-            alive: self.alive.bind(py).try_readwrite()?,
-            collided: self.collided.bind(py).try_readwrite()?,
-            min_distance: self.min_distance.bind(py).try_readwrite()?,
-            accel: self.accel.bind(py).try_readwrite()?,
-            law_accel: self.law_accel.bind(py).try_readwrite()?,
-            saturated: self.saturated.bind(py).try_readwrite()?,
-            reset_done: self.reset_done.bind(py).try_readwrite()?,
-            final_obs: self.final_obs.bind(py).try_readwrite()?,
+            obs: writable(py, &self.obs, "obs")?,
+            rewards: writable(py, &self.rewards, "rewards")?,
+            terminated: writable(py, &self.terminated, "terminated")?,
+            truncated: writable(py, &self.truncated, "truncated")?,
+            alive: writable(py, &self.alive, "alive")?,
+            collided: writable(py, &self.collided, "collided")?,
+            min_distance: writable(py, &self.min_distance, "min_distance")?,
+            accel: writable(py, &self.accel, "accel")?,
+            law_accel: writable(py, &self.law_accel, "law_accel")?,
+            saturated: writable(py, &self.saturated, "saturated")?,
+            reset_done: writable(py, &self.reset_done, "reset_done")?,
+            final_obs: writable(py, &self.final_obs, "final_obs")?,
         })
     }
+}
+
+/// Output buffer `name` borrowed for writing. A caller that set `flags.writeable = False` on
+/// it gets `ConfigError` rather than its writeability back: the flag says the caller relies
+/// on the array not changing, which the next call would break behind its back.
+fn writable<'py, T: numpy::Element, D: numpy::ndarray::Dimension>(
+    py: Python<'py>,
+    array: &Py<numpy::PyArray<T, D>>,
+    name: &str,
+) -> PyResult<PyReadwriteArray<'py, T, D>> {
+    array.bind(py).try_readwrite().map_err(|e| match e {
+        numpy::BorrowError::NotWriteable => read_only_buffer_error(name),
+        // Only this type borrows the buffers, under the engine's lock: no other borrow exists.
+        e => internal_error(&format!("output buffer `{name}`: {e}")),
+    })
 }
 
 impl Borrowed<'_> {
@@ -216,10 +233,10 @@ impl PyEnvBatch {
     #[pyo3(signature = (num_envs, config=None, *, threads=None, autoreset_mode=None, **changes))]
     fn new(
         py: Python<'_>,
-        num_envs: usize,
+        #[pyo3(from_py_with = arg::num_envs)] num_envs: usize,
         config: Option<PyRef<'_, PyEnvConfig>>,
-        threads: Option<usize>,
-        autoreset_mode: Option<&str>,
+        #[pyo3(from_py_with = arg::threads)] threads: Option<usize>,
+        #[pyo3(from_py_with = arg::autoreset_mode)] autoreset_mode: Option<String>,
         changes: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let base = config.map_or_else(EnvConfig::default, |c| c.0.clone());
@@ -228,7 +245,7 @@ impl PyEnvBatch {
         let options = RunOptions {
             threads: threads.unwrap_or(defaults.threads),
             autoreset: match autoreset_mode {
-                Some(name) => AutoReset::parse(name).map_err(PyEncircleError)?,
+                Some(name) => AutoReset::parse(&name).map_err(PyEncircleError)?,
                 None => defaults.autoreset,
             },
         };
@@ -250,7 +267,11 @@ impl PyEnvBatch {
     /// Puts every environment and output back into the state `data` (from `snapshot`) was
     /// taken in. `SnapshotError` says what does not fit (another configuration, batch size
     /// or autoreset mode, another format version, corrupt bytes); then nothing changes.
-    fn restore(&self, py: Python<'_>, data: &[u8]) -> PyResult<()> {
+    fn restore(
+        &self,
+        py: Python<'_>,
+        #[pyo3(from_py_with = snapshot_data)] data: &[u8],
+    ) -> PyResult<()> {
         self.restore_from(py, data)
     }
 
@@ -258,7 +279,11 @@ impl PyEnvBatch {
     /// options; `threads` overrides the worker threads it ran with.
     #[staticmethod]
     #[pyo3(signature = (data, *, threads=None))]
-    fn from_snapshot(py: Python<'_>, data: &[u8], threads: Option<usize>) -> PyResult<Self> {
+    fn from_snapshot(
+        py: Python<'_>,
+        #[pyo3(from_py_with = snapshot_data)] data: &[u8],
+        #[pyo3(from_py_with = arg::threads)] threads: Option<usize>,
+    ) -> PyResult<Self> {
         let setup = EnvBatch::snapshot_setup(data).map_err(PyEncircleError)?;
         let options = RunOptions {
             threads: threads.unwrap_or(setup.options.threads),
@@ -300,7 +325,12 @@ impl PyEnvBatch {
 
     /// Resets environment `env` alone (stream (seed, 0) when `seed` is given).
     #[pyo3(signature = (env, seed=None))]
-    fn reset_env(&self, py: Python<'_>, env: usize, seed: Option<u64>) -> PyResult<()> {
+    fn reset_env(
+        &self,
+        py: Python<'_>,
+        #[pyo3(from_py_with = arg::env)] env: usize,
+        #[pyo3(from_py_with = arg::seed_or_none)] seed: Option<u64>,
+    ) -> PyResult<()> {
         let mut engine = self.engine()?;
         let env = env_index(&engine.inner, env)?;
         let mut borrowed = self.buffers.borrow(py)?;
@@ -357,7 +387,7 @@ impl PyEnvBatch {
     /// refilled by each call.
     fn states(&self, py: Python<'_>) -> PyResult<Py<PyArray3<f64>>> {
         let engine = self.engine()?;
-        let mut array = self.buffers.states.bind(py).try_readwrite()?;
+        let mut array = writable(py, &self.buffers.states, "states()")?;
         let flat = array.as_slice_mut()?;
         for (w, rows) in engine
             .inner
@@ -374,7 +404,7 @@ impl PyEnvBatch {
     }
 
     /// Target position [m] of environment `env`.
-    fn target(&self, env: usize) -> PyResult<(f64, f64)> {
+    fn target(&self, #[pyo3(from_py_with = arg::env)] env: usize) -> PyResult<(f64, f64)> {
         let engine = self.engine()?;
         let t = engine
             .inner
@@ -386,7 +416,11 @@ impl PyEnvBatch {
 
     /// (m, 3) obstacles of environment `env` now: centre x [m], y [m] and radius [m]
     /// (m = 0 without obstacles).
-    fn obstacles<'py>(&self, py: Python<'py>, env: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn obstacles<'py>(
+        &self,
+        py: Python<'py>,
+        #[pyo3(from_py_with = arg::env)] env: usize,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let engine = self.engine()?;
         let world = engine.inner.sim().world(env_index(&engine.inner, env)?);
         let flat: Vec<f64> = world
@@ -401,7 +435,7 @@ impl PyEnvBatch {
     }
 
     /// Which pursuers of environment `env` are in the simulation (not terminated).
-    fn active(&self, env: usize) -> PyResult<Vec<bool>> {
+    fn active(&self, #[pyo3(from_py_with = arg::env)] env: usize) -> PyResult<Vec<bool>> {
         let engine = self.engine()?;
         Ok(engine
             .inner
@@ -420,7 +454,7 @@ impl PyEnvBatch {
 
     /// Which pursuers of environment `env` a `leave` event of the schedule removed in this
     /// episode (all false without a schedule).
-    fn left(&self, env: usize) -> PyResult<Vec<bool>> {
+    fn left(&self, #[pyo3(from_py_with = arg::env)] env: usize) -> PyResult<Vec<bool>> {
         let engine = self.engine()?;
         let n = engine.inner.num_pursuers();
         let world = engine.inner.sim().world(env_index(&engine.inner, env)?);
@@ -434,7 +468,7 @@ impl PyEnvBatch {
 
     /// How many pursuers of environment `env` have entered the scene: the first this many
     /// (n without a schedule; the schedule's joiners follow the scenario's pursuers).
-    fn entered(&self, env: usize) -> PyResult<usize> {
+    fn entered(&self, #[pyo3(from_py_with = arg::env)] env: usize) -> PyResult<usize> {
         let engine = self.engine()?;
         Ok(engine
             .inner
@@ -446,7 +480,7 @@ impl PyEnvBatch {
 
     /// Whether a `join` event of the schedule has yet to act in environment `env` (the
     /// episode goes on until then even with no pursuer alive).
-    fn joins_pending(&self, env: usize) -> PyResult<bool> {
+    fn joins_pending(&self, #[pyo3(from_py_with = arg::env)] env: usize) -> PyResult<bool> {
         let engine = self.engine()?;
         let world = engine.inner.sim().world(env_index(&engine.inner, env)?);
         Ok(world
@@ -456,7 +490,11 @@ impl PyEnvBatch {
 
     /// Episode metrics of environment `env` so far, as a dict (SI units; an unreached
     /// minimum distance is inf, absent times are None).
-    fn summary<'py>(&self, py: Python<'py>, env: usize) -> PyResult<Bound<'py, PyAny>> {
+    fn summary<'py>(
+        &self,
+        py: Python<'py>,
+        #[pyo3(from_py_with = arg::env)] env: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let engine = self.engine()?;
         let summary = engine.inner.summary(env).map_err(PyEncircleError)?;
         Ok(pythonize(py, &summary)?)

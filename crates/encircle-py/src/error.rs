@@ -82,6 +82,28 @@ pub fn concurrent_use_error(object: &str) -> PyErr {
     )
 }
 
+/// `encircle.UnknownKeywordError` for keyword `name` (its repr) given to `owner`, in the
+/// wording of the `TypeError` that Python and pyo3 raise for a constructor's unknown keyword
+/// (so that `GuidanceParams(kk=1)` and `GuidanceParams().replace(kk=1)` read alike).
+pub fn unexpected_keyword_error(owner: &str, name: &str, allowed: &str) -> PyErr {
+    exception(
+        "UnknownKeywordError",
+        format!("{owner} got an unexpected keyword argument {name}; the keywords are: {allowed}"),
+    )
+}
+
+/// `encircle.ConfigError` for output buffer `name`, which the caller made read-only.
+pub fn read_only_buffer_error(name: &str) -> PyErr {
+    exception(
+        "ConfigError",
+        format!(
+            "the output buffer `{name}` was made read-only (flags.writeable = False), but the env \
+             writes the outputs of every reset and step into its buffers in place: leave them \
+             writeable and keep a frozen copy with `.copy()` instead"
+        ),
+    )
+}
+
 /// `encircle.InternalError` with `message`: a bug, never the caller's fault.
 pub fn internal_error(message: &str) -> PyErr {
     exception(

@@ -10,7 +10,7 @@ use encircle_core::EncircleError;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
 
-use crate::convert::{states_from_array, target_from_tuple};
+use crate::convert::{arg, states_from_array, target_from_tuple};
 use crate::error::{detached, detached_interruptible, guarded, PyEncircleError};
 use crate::params::PyGuidanceParams;
 use crate::trajectory::PyTrajectory;
@@ -107,11 +107,11 @@ pub fn simulate(
     py: Python<'_>,
     states: &Bound<'_, PyAny>,
     params: &PyGuidanceParams,
-    dt: Option<f64>,
-    steps: usize,
+    #[pyo3(from_py_with = arg::dt)] dt: Option<f64>,
+    #[pyo3(from_py_with = arg::steps)] steps: usize,
     target: (f64, f64),
-    collision_radius: Option<f64>,
-    enclose_tolerance: Option<f64>,
+    #[pyo3(from_py_with = arg::collision_radius)] collision_radius: Option<f64>,
+    #[pyo3(from_py_with = arg::enclose_tolerance)] enclose_tolerance: Option<f64>,
 ) -> PyResult<PyTrajectory> {
     guarded(|| {
         let states = states_from_array("states", states)?;
@@ -136,7 +136,7 @@ pub fn simulate(
 /// the environment variable `ENCIRCLE_MAX_BYTES` or the default of 8 GiB.
 #[pyfunction]
 #[pyo3(signature = (bytes))]
-pub fn set_memory_limit(bytes: Option<u64>) -> PyResult<()> {
+pub fn set_memory_limit(#[pyo3(from_py_with = arg::bytes)] bytes: Option<u64>) -> PyResult<()> {
     limits::set_memory_limit(bytes).map_err(|e| PyEncircleError(e).into())
 }
 

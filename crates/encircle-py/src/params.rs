@@ -4,7 +4,8 @@ use encircle_core::guidance::GuidanceParams;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::error::{guarded, PyEncircleError};
+use crate::convert::arg;
+use crate::error::{guarded, unexpected_keyword_error, PyEncircleError};
 
 /// Parameters of the paper's sliding-mode guidance law (keyword-only; SI units).
 ///
@@ -22,19 +23,19 @@ impl PyGuidanceParams {
     #[pyo3(signature = (*, speed=40.0, radius=100.0, k=10.0, lam=0.9, eta=70000.0, width=100.0, sensing_range=50.0, accel_max=50.0, boundary_layer=0.0, avoidance=true, rotation_guard=0.0, repulsion_ramp=0.0, repulsion_bound=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        speed: f64,
-        radius: f64,
-        k: f64,
-        lam: f64,
-        eta: f64,
-        width: f64,
-        sensing_range: f64,
-        accel_max: f64,
-        boundary_layer: f64,
-        avoidance: bool,
-        rotation_guard: f64,
-        repulsion_ramp: f64,
-        repulsion_bound: f64,
+        #[pyo3(from_py_with = arg::speed)] speed: f64,
+        #[pyo3(from_py_with = arg::radius)] radius: f64,
+        #[pyo3(from_py_with = arg::k)] k: f64,
+        #[pyo3(from_py_with = arg::lam)] lam: f64,
+        #[pyo3(from_py_with = arg::eta)] eta: f64,
+        #[pyo3(from_py_with = arg::width)] width: f64,
+        #[pyo3(from_py_with = arg::sensing_range)] sensing_range: f64,
+        #[pyo3(from_py_with = arg::accel_max)] accel_max: f64,
+        #[pyo3(from_py_with = arg::boundary_layer)] boundary_layer: f64,
+        #[pyo3(from_py_with = arg::avoidance)] avoidance: bool,
+        #[pyo3(from_py_with = arg::rotation_guard)] rotation_guard: f64,
+        #[pyo3(from_py_with = arg::repulsion_ramp)] repulsion_ramp: f64,
+        #[pyo3(from_py_with = arg::repulsion_bound)] repulsion_bound: f64,
     ) -> PyResult<Self> {
         let p = GuidanceParams {
             speed,
@@ -167,10 +168,13 @@ impl PyGuidanceParams {
         if let Some(changes) = changes {
             for (key, value) in changes.iter() {
                 if !kwargs.contains(&key)? {
-                    return Err(pyo3::exceptions::PyTypeError::new_err(format!(
-                        "GuidanceParams.replace() got an unexpected keyword argument {}",
-                        key.repr()?
-                    )));
+                    let allowed: Vec<String> =
+                        kwargs.keys().iter().map(|k| k.to_string()).collect();
+                    return Err(unexpected_keyword_error(
+                        "GuidanceParams.replace()",
+                        &key.repr()?.to_string(),
+                        &allowed.join(", "),
+                    ));
                 }
                 kwargs.set_item(key, value)?;
             }

@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use pythonize::pythonize;
 
-use crate::convert::from_python;
+use crate::convert::{arg, from_python};
 use crate::error::{detached_interruptible, guarded, PyEncircleError};
 use crate::params::PyGuidanceParams;
 use crate::trajectory::PyTrajectory;
@@ -24,17 +24,24 @@ pub struct PyScenario(pub Scenario);
 #[pymethods]
 impl PyScenario {
     #[new]
-    fn new(name_or_path: &str) -> PyResult<Self> {
-        guarded(|| Ok(Self(Scenario::load(name_or_path).map_err(PyEncircleError)?)))
+    fn new(#[pyo3(from_py_with = arg::name_or_path)] name_or_path: String) -> PyResult<Self> {
+        guarded(|| {
+            Ok(Self(
+                Scenario::load(&name_or_path).map_err(PyEncircleError)?,
+            ))
+        })
     }
 
     /// Parses TOML text; `origin` names it in error messages.
     #[staticmethod]
-    #[pyo3(signature = (text, origin="<string>"))]
-    fn from_toml(text: &str, origin: &str) -> PyResult<Self> {
+    #[pyo3(signature = (text, origin="<string>".to_owned()), text_signature = "(text, origin='<string>')")]
+    fn from_toml(
+        #[pyo3(from_py_with = arg::text)] text: String,
+        #[pyo3(from_py_with = arg::origin)] origin: String,
+    ) -> PyResult<Self> {
         guarded(|| {
             Ok(Self(
-                Scenario::from_toml(text, origin).map_err(PyEncircleError)?,
+                Scenario::from_toml(&text, &origin).map_err(PyEncircleError)?,
             ))
         })
     }
@@ -120,7 +127,7 @@ impl PyScenario {
     }
 
     /// The same scenario with `n` pursuers (random layouts only; fixed ones must match).
-    fn with_n_pursuers(&self, n: usize) -> PyResult<Self> {
+    fn with_n_pursuers(&self, #[pyo3(from_py_with = arg::n)] n: usize) -> PyResult<Self> {
         guarded(|| {
             Ok(Self(
                 self.0
@@ -171,7 +178,7 @@ impl PyScenario {
     fn initial_states<'py>(
         &self,
         py: Python<'py>,
-        seed: u64,
+        #[pyo3(from_py_with = arg::seed)] seed: u64,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         guarded(|| {
             let states = self.0.initial_states(seed);
@@ -194,11 +201,11 @@ impl PyScenario {
     fn run(
         &self,
         py: Python<'_>,
-        seed: u64,
-        duration: Option<f64>,
-        dt: Option<f64>,
-        collision_radius: Option<f64>,
-        enclose_tolerance: Option<f64>,
+        #[pyo3(from_py_with = arg::seed)] seed: u64,
+        #[pyo3(from_py_with = arg::duration)] duration: Option<f64>,
+        #[pyo3(from_py_with = arg::dt)] dt: Option<f64>,
+        #[pyo3(from_py_with = arg::collision_radius)] collision_radius: Option<f64>,
+        #[pyo3(from_py_with = arg::enclose_tolerance)] enclose_tolerance: Option<f64>,
         target_feedforward: Option<bool>,
         perturbations: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyTrajectory> {
