@@ -173,6 +173,21 @@ D4_CALLS: list[tuple[str, Callable[[], object]]] = [
     ("from_toml(5)", lambda: encircle.EnvConfig.from_toml(5)),  # type: ignore[arg-type]
     ("from_dict({1: 2})", lambda: encircle.EnvConfig.from_dict({1: 2})),  # type: ignore[dict-item]
     ('GuidanceParams(k="10")', lambda: encircle.GuidanceParams(k="10")),  # type: ignore[arg-type]
+    ("reset_env(0, seed=-1)", lambda: BatchEnv(1).reset_env(0, seed=-1)),
+    ("target(1.5)", lambda: encircle._native.EnvBatch(1).target(1.5)),  # type: ignore[arg-type]
+    (
+        'simulate(target="x")',
+        lambda: encircle.simulate(
+            np.array([[300.0, 0.0, 1.0], [0.0, 300.0, 2.0]]),
+            encircle.GuidanceParams(),
+            steps=1,
+            target="x",  # type: ignore[arg-type]
+        ),
+    ),
+    (
+        "Scenario.run(target_feedforward=5)",
+        lambda: encircle.Scenario("random-annulus").run(target_feedforward=5),  # type: ignore[arg-type]
+    ),
 ]
 
 

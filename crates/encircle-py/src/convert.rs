@@ -81,6 +81,21 @@ pub fn boolean(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<bool> {
         .map_err(|_| invalid(name, obj, "must be True or False"))
 }
 
+/// [`boolean`], or None for None.
+pub fn boolean_or_none(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Option<bool>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        boolean(obj, name).map(Some)
+    }
+}
+
+/// Argument `name` as a point (x, y) of two real numbers.
+pub fn point(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(f64, f64)> {
+    obj.extract::<(f64, f64)>()
+        .map_err(|_| invalid(name, obj, "must be a tuple (x, y) of two real numbers [m]"))
+}
+
 /// Argument `name` as a str.
 pub fn text(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<String> {
     obj.extract::<String>()
@@ -153,6 +168,8 @@ pub mod arg {
         duration: Option<f64> = real_or_none;
         collision_radius: Option<f64> = real_or_none;
         enclose_tolerance: Option<f64> = real_or_none;
+        target_feedforward: Option<bool> = boolean_or_none;
+        target: (f64, f64) = point;
     }
 }
 

@@ -44,7 +44,7 @@ pub fn guidance_accel<'py>(
     py: Python<'py>,
     states: &Bound<'py, PyAny>,
     params: &PyGuidanceParams,
-    target: (f64, f64),
+    #[pyo3(from_py_with = arg::target)] target: (f64, f64),
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     guarded(|| {
         let states = states_from_array("states", states)?;
@@ -68,8 +68,8 @@ pub fn guidance_accel<'py>(
 pub fn nearest_colliding<'py>(
     py: Python<'py>,
     states: &Bound<'py, PyAny>,
-    sensing_range: f64,
-    target: (f64, f64),
+    #[pyo3(from_py_with = arg::sensing_range)] sensing_range: f64,
+    #[pyo3(from_py_with = arg::target)] target: (f64, f64),
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
     guarded(|| {
         let states = states_from_array("states", states)?;
@@ -109,7 +109,7 @@ pub fn simulate(
     params: &PyGuidanceParams,
     #[pyo3(from_py_with = arg::dt)] dt: Option<f64>,
     #[pyo3(from_py_with = arg::steps)] steps: usize,
-    target: (f64, f64),
+    #[pyo3(from_py_with = arg::target)] target: (f64, f64),
     #[pyo3(from_py_with = arg::collision_radius)] collision_radius: Option<f64>,
     #[pyo3(from_py_with = arg::enclose_tolerance)] enclose_tolerance: Option<f64>,
 ) -> PyResult<PyTrajectory> {

@@ -206,7 +206,7 @@ impl PyScenario {
         #[pyo3(from_py_with = arg::dt)] dt: Option<f64>,
         #[pyo3(from_py_with = arg::collision_radius)] collision_radius: Option<f64>,
         #[pyo3(from_py_with = arg::enclose_tolerance)] enclose_tolerance: Option<f64>,
-        target_feedforward: Option<bool>,
+        #[pyo3(from_py_with = arg::target_feedforward)] target_feedforward: Option<bool>,
         perturbations: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyTrajectory> {
         use encircle_core::kinematics::steps_for;
