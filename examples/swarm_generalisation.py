@@ -1,0 +1,86 @@
+"""The generalisation matrix of issue 22: controllers (laws by name, learned policies by path)
+evaluated at several swarm sizes on the same held-out ``random-annulus`` episodes, with the
+safety filter off and, optionally, on.
+
+    python examples/swarm_generalisation.py --controllers no-avoidance \\
+        runs/swarm/s0/policy.safetensors --sizes 3 6 12 20 40 --episodes 100 \\
+        --out docs/results/swarm-generalisation.json
+
+Writes a JSON list of evaluation reports (``encircle.learning.evaluation.report`` plus the
+controller, n and filter) atomically and prints a Markdown table: collisions at 5 m, the
+enclosed fraction and the median time to enclose per (controller, n, filter). Episodes are the
+seeds ``--seed`` .. ``--seed + episodes - 1`` (held out from training, whose streams are
+``(s, e)`` with s a training seed) on one engine thread; a progress bar counts episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from encircle import atomic
+from encircle.learning.evaluation import load_controller, report, run_episodes
+
+
+def evaluate(args: argparse.Namespace) -> list[dict[str, Any]]:
+    cells = [(c, n, f) for c in args.controllers for n in args.sizes for f in args.filters]
+    seeds = range(args.seed, args.seed + args.episodes)
+    reports = []
+    with tqdm(total=len(cells) * args.episodes, unit="episode") as bar:
+        for spec, n, kind in cells:
+            controller = load_controller(spec)
+            filter_keywords = {} if kind == "none" else {"safety_filter": kind}
+            records = run_episodes(
+                controller,
+                seeds,
+                scenario="random-annulus",
+                n_pursuers=n,
+                threads=1,
+                progress=bar.update,
+                **filter_keywords,
+            )
+            reports.append(report(records, spec=spec, n_pursuers=n, safety_filter=kind))
+    return reports
+
+
+def markdown(reports: list[dict[str, Any]]) -> str:
+    rows = [
+        "| controller | n | filter | collisions | collision rate (95% CI) | enclosed | "
+        "median time to enclose [s] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in reports:
+        lo, hi = r["collision_rate_ci95"]
+        enclose = r["time_to_enclose"]
+        median = "-" if enclose["median"] is None else f"{enclose['median']:.1f}"
+        rows.append(
+            f"| {Path(r['spec']).stem if '/' in r['spec'] else r['spec']} | {r['n_pursuers']} | "
+            f"{r['safety_filter']} | {r['collisions']}/{r['episodes']} | "
+            f"{r['collision_rate']:.3f} [{lo:.3f}, {hi:.3f}] | "
+            f"{enclose['enclosed_fraction']:.2f} | {median} |"
+        )
+    return "\n".join(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--controllers", nargs="+", required=True, help="law names or policies")
+    parser.add_argument("--sizes", nargs="+", type=int, default=[3, 6, 12, 20, 40])
+    parser.add_argument("--filters", nargs="+", default=["none"], help='"none" or filter kinds')
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=10000, help="first held-out seed")
+    parser.add_argument("--out", type=Path, help="JSON file for the reports")
+    args = parser.parse_args(argv)
+    reports = evaluate(args)
+    if args.out is not None:
+        atomic.write_text(args.out, json.dumps(reports, indent=1) + "\n")
+    print(markdown(reports))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
