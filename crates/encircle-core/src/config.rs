@@ -465,6 +465,55 @@ impl Resolved {
 impl EnvConfig {
     /// Validates every field and computes what it implies; errors name the public keyword.
     pub fn resolve(&self) -> Result<Resolved> {
+        let scenario = self.resolved_scenario()?;
+        // The events are checked against the episode's length, so that comes first.
+        require_positive("max_time", self.max_time)?;
+        let schedule = Schedule::resolve(
+            self.schedule.as_ref().unwrap_or(&scenario.schedule),
+            scenario.num_pursuers(),
+            scenario.dt,
+            self.max_time,
+            scenario.params.radius,
+        )?;
+        // The joiners add to the scenario's pursuers.
+        let n = schedule
+            .as_ref()
+            .map_or(scenario.num_pursuers(), |s| s.total);
+        let control = self.control_for(n)?;
+        require_positive("residual_scale", self.residual_scale)?;
+        require_positive("collision_radius", self.collision_radius)?;
+        require_positive("enclose_tolerance", self.enclose_tolerance)?;
+        if self.neighbours > MAX_NEIGHBOURS {
+            return Err(EncircleError::invalid(
+                "neighbours",
+                self.neighbours,
+                &format!("must be at most {MAX_NEIGHBOURS}"),
+            ));
+        }
+        let (substeps, max_steps) = self.step_counts(scenario.dt)?;
+        let sensing_range = scenario.params.sensing_range;
+        let reward = self.reward_weights(sensing_range)?;
+        let filter = self.filter_of(sensing_range)?;
+        let sensing = self.sensing();
+        sensing.validate()?;
+        crate::actuator::validate_tau(self.actuator_tau)?;
+        let (sensing, actuator_tau) = scenario.perturbations(sensing, self.actuator_tau)?;
+        Ok(Resolved {
+            scenario,
+            control,
+            substeps,
+            max_steps,
+            reward,
+            safety: self.safety_filter.map(|_| filter),
+            schedule,
+            sensing,
+            actuator_tau,
+        })
+    }
+
+    /// The scenario with this configuration's overrides (size, params, dt, target motion, the
+    /// law's parameters, obstacles) applied and checked.
+    fn resolved_scenario(&self) -> Result<Scenario> {
         let mut scenario = match self.n_pursuers {
             Some(0) => return Err(EncircleError::invalid("n_pursuers", 0, "must be >= 1")),
             Some(n) => {
@@ -491,41 +540,25 @@ impl EnvConfig {
             obstacles.validate()?;
             scenario.obstacles = Some(obstacles.clone());
         }
-        // The events are checked against the episode's length, so that comes first.
-        require_positive("max_time", self.max_time)?;
-        let schedule = Schedule::resolve(
-            self.schedule.as_ref().unwrap_or(&scenario.schedule),
-            scenario.num_pursuers(),
-            scenario.dt,
-            self.max_time,
-            scenario.params.radius,
-        )?;
-        // The joiners add to the scenario's pursuers.
-        let n = schedule
-            .as_ref()
-            .map_or(scenario.num_pursuers(), |s| s.total);
-        let control = match &self.control {
-            ControlSpec::All(mode) => vec![*mode; n],
-            ControlSpec::Each(modes) if modes.len() == n => modes.clone(),
-            ControlSpec::Each(modes) => {
-                return Err(EncircleError::ShapeMismatch {
-                    name: "control".into(),
-                    expected: format!("{n} entries, one per pursuer"),
-                    got: format!("{} entries", modes.len()),
-                })
-            }
-        };
-        require_positive("residual_scale", self.residual_scale)?;
-        require_positive("collision_radius", self.collision_radius)?;
-        require_positive("enclose_tolerance", self.enclose_tolerance)?;
-        if self.neighbours > MAX_NEIGHBOURS {
-            return Err(EncircleError::invalid(
-                "neighbours",
-                self.neighbours,
-                &format!("must be at most {MAX_NEIGHBOURS}"),
-            ));
+        Ok(scenario)
+    }
+
+    /// The control mode of each of `n` pursuers.
+    fn control_for(&self, n: usize) -> Result<Vec<ControlMode>> {
+        match &self.control {
+            ControlSpec::All(mode) => Ok(vec![*mode; n]),
+            ControlSpec::Each(modes) if modes.len() == n => Ok(modes.clone()),
+            ControlSpec::Each(modes) => Err(EncircleError::ShapeMismatch {
+                name: "control".into(),
+                expected: format!("{n} entries, one per pursuer"),
+                got: format!("{} entries", modes.len()),
+            }),
         }
-        let substeps = whole_steps("decision_dt", self.decision_dt, "dt", scenario.dt)?;
+    }
+
+    /// Physics steps per decision at time step `dt` [s], and decisions per episode.
+    fn step_counts(&self, dt: f64) -> Result<(usize, u32)> {
+        let substeps = whole_steps("decision_dt", self.decision_dt, "dt", dt)?;
         let max_steps = whole_steps("max_time", self.max_time, "decision_dt", self.decision_dt)?;
         let max_steps = u32::try_from(max_steps).map_err(|_| {
             EncircleError::invalid(
@@ -534,6 +567,12 @@ impl EnvConfig {
                 &format!("is {max_steps} decisions; at most {} are allowed", u32::MAX),
             )
         })?;
+        Ok((substeps, max_steps))
+    }
+
+    /// The reward's weights, checked, with a proximity radius within the sensing range r_s
+    /// `sensing_range` [m].
+    fn reward_weights(&self, sensing_range: f64) -> Result<RewardWeights> {
         let reward = RewardWeights {
             range: self.range_weight,
             collision: self.collision_penalty,
@@ -542,23 +581,29 @@ impl EnvConfig {
             proximity_radius: self.proximity_radius,
         };
         reward.validate()?;
-        if self.proximity_radius > scenario.params.sensing_range {
+        if self.proximity_radius > sensing_range {
             return Err(EncircleError::invalid(
                 "proximity_radius",
                 self.proximity_radius,
                 &format!(
-                    "must be at most the sensing range r_s = {} m: farther pairs are not sensed",
-                    scenario.params.sensing_range
+                    "must be at most the sensing range r_s = {sensing_range} m: farther pairs \
+                     are not sensed"
                 ),
             ));
         }
+        Ok(reward)
+    }
+
+    /// The safety filter's settings, their defaults taken from the law's sensing range
+    /// `sensing_range` [m] and the collision radius; checked with the filter off too, so that a
+    /// configuration never holds a bad value.
+    fn filter_of(&self, sensing_range: f64) -> Result<SafetyFilter> {
         let filter = SafetyFilter {
             kind: self.safety_filter.unwrap_or_default(),
-            sensing_range: self.filter_range.unwrap_or(scenario.params.sensing_range),
+            sensing_range: self.filter_range.unwrap_or(sensing_range),
             margin: self.filter_margin.unwrap_or(self.collision_radius),
             gain: self.filter_gain,
         };
-        // Checked with the filter off too, so that a configuration never holds a bad value.
         for (name, value) in [
             ("filter_range", filter.sensing_range),
             ("filter_margin", filter.margin),
@@ -566,21 +611,7 @@ impl EnvConfig {
         ] {
             require_positive(name, value)?;
         }
-        let sensing = self.sensing();
-        sensing.validate()?;
-        crate::actuator::validate_tau(self.actuator_tau)?;
-        let (sensing, actuator_tau) = scenario.perturbations(sensing, self.actuator_tau)?;
-        Ok(Resolved {
-            scenario,
-            control,
-            substeps,
-            max_steps,
-            reward,
-            safety: self.safety_filter.map(|_| filter),
-            schedule,
-            sensing,
-            actuator_tau,
-        })
+        Ok(filter)
     }
 
     /// The sensing perturbations of the `sensing_*` fields.

@@ -156,6 +156,142 @@ fn step_of(time: f64, dt: f64) -> u64 {
     step as u64
 }
 
+/// Checks one event on its own (time, exactly one of join and leave, coordinates).
+fn check_event(k: usize, e: &Event, max_time: f64) -> Result<()> {
+    let name = |key: &str| format!("schedule[{k}].{key}");
+    if !(e.time.is_finite() && e.time >= 0.0 && e.time < max_time) {
+        return Err(EncircleError::invalid(
+            &name("time"),
+            crate::error::number(e.time),
+            &format!("must be in [0, max_time = {max_time}) s"),
+        ));
+    }
+    match (e.join, &e.leave) {
+        (Some(0), _) => return Err(EncircleError::invalid(&name("join"), 0, "must be >= 1")),
+        (Some(_), None) => {}
+        (None, Some(_)) => {
+            if let Some(key) = [
+                ("range", e.range),
+                ("angle", e.angle),
+                ("bearing", e.bearing),
+            ]
+            .iter()
+            .find_map(|(key, v)| v.map(|_| *key))
+            {
+                return Err(EncircleError::invalid(
+                    &name(key),
+                    "given",
+                    "is a joiner's entry: give it only with `join`",
+                ));
+            }
+        }
+        _ => {
+            return Err(EncircleError::invalid(
+                &format!("schedule[{k}]"),
+                format!("time = {}", e.time),
+                "needs exactly one of `join` (a count) and `leave` (a count or a list of pursuers)",
+            ))
+        }
+    }
+    if let Some(range) = e.range {
+        require_non_negative(&name("range"), range)?;
+        require_coordinates(&name("range"), &[range])?;
+    }
+    for (key, v) in [("angle", e.angle), ("bearing", e.bearing)] {
+        if let Some(v) = v {
+            require_finite(&name(key), &[v])?;
+        }
+    }
+    if e.join.is_some_and(|j| j > 1) && e.range.is_some() && e.angle.is_some() {
+        return Err(EncircleError::invalid(
+                &name("angle"),
+                crate::error::number(e.angle.unwrap_or_default()),
+                "with a `range` too, it would start every joiner at one point: give it for `join = 1` only",
+            ));
+    }
+    Ok(())
+}
+
+/// Pursuers entered and present so far, and those a `leave` list removed, while the events
+/// are put in time order.
+struct Counts {
+    entered: usize,
+    present: usize,
+    named_gone: Vec<bool>,
+}
+
+impl Counts {
+    /// Event `k`'s action, checked against the pursuers present before it.
+    fn action(&mut self, k: usize, e: &Event) -> Result<Action> {
+        let name = |key: &str| format!("schedule[{k}].{key}");
+        let (entered, present) = (self.entered, self.present);
+        Ok(match (&e.join, &e.leave) {
+            (Some(count), _) => {
+                let first = self.entered;
+                self.entered += count;
+                self.present += count;
+                Action::Join {
+                    first,
+                    count: *count,
+                    range: e.range,
+                    angle: e.angle,
+                    bearing: e.bearing,
+                }
+            }
+            (None, Some(Leave::Count(count))) => {
+                if *count == 0 || *count > self.present {
+                    return Err(EncircleError::invalid(
+                        &name("leave"),
+                        count,
+                        &format!(
+                            "must be in [1, {present}]: the pursuers present at {} s",
+                            e.time
+                        ),
+                    ));
+                }
+                self.present -= count;
+                Action::LeaveDrawn(*count)
+            }
+            (None, Some(Leave::Indices(list))) => {
+                if list.is_empty() {
+                    return Err(EncircleError::invalid(
+                        &name("leave"),
+                        "[]",
+                        "must name at least one pursuer",
+                    ));
+                }
+                for &i in list {
+                    if i >= self.entered || self.named_gone[i] {
+                        return Err(EncircleError::invalid(
+                        &name("leave"),
+                        i,
+                        &format!(
+                            "must name a pursuer present at {} s: one of 0..{entered} that no earlier \
+                             `leave` list removed, each once",
+                            e.time
+                        ),
+                    ));
+                    }
+                    self.named_gone[i] = true;
+                }
+                if list.len() > self.present {
+                    return Err(EncircleError::invalid(
+                        &name("leave"),
+                        format!("{list:?}"),
+                        &format!(
+                            "removes more than the {present} pursuers present at {} s",
+                            e.time
+                        ),
+                    ));
+                }
+                self.present -= list.len();
+                Action::LeaveNamed(list.clone())
+            }
+            (None, None) => unreachable!("checked above"),
+        })
+    }
+}
+
 impl Schedule {
     /// Checks `events` (see the module documentation) for `initial` pursuers at the start,
     /// physics step `dt` [s], episodes of `max_time` [s] and desired radius `radius` [m];
@@ -171,53 +307,7 @@ impl Schedule {
             return Ok(None);
         }
         for (k, e) in events.iter().enumerate() {
-            let name = |key: &str| format!("schedule[{k}].{key}");
-            if !(e.time.is_finite() && e.time >= 0.0 && e.time < max_time) {
-                return Err(EncircleError::invalid(
-                    &name("time"),
-                    crate::error::number(e.time),
-                    &format!("must be in [0, max_time = {max_time}) s"),
-                ));
-            }
-            match (e.join, &e.leave) {
-                (Some(0), _) => return Err(EncircleError::invalid(&name("join"), 0, "must be >= 1")),
-                (Some(_), None) => {}
-                (None, Some(_)) => {
-                    if let Some(key) = [("range", e.range), ("angle", e.angle), ("bearing", e.bearing)]
-                        .iter()
-                        .find_map(|(key, v)| v.map(|_| *key))
-                    {
-                        return Err(EncircleError::invalid(
-                            &name(key),
-                            "given",
-                            "is a joiner's entry: give it only with `join`",
-                        ));
-                    }
-                }
-                _ => {
-                    return Err(EncircleError::invalid(
-                        &format!("schedule[{k}]"),
-                        format!("time = {}", e.time),
-                        "needs exactly one of `join` (a count) and `leave` (a count or a list of pursuers)",
-                    ))
-                }
-            }
-            if let Some(range) = e.range {
-                require_non_negative(&name("range"), range)?;
-                require_coordinates(&name("range"), &[range])?;
-            }
-            for (key, v) in [("angle", e.angle), ("bearing", e.bearing)] {
-                if let Some(v) = v {
-                    require_finite(&name(key), &[v])?;
-                }
-            }
-            if e.join.is_some_and(|j| j > 1) && e.range.is_some() && e.angle.is_some() {
-                return Err(EncircleError::invalid(
-                    &name("angle"),
-                    crate::error::number(e.angle.unwrap_or_default()),
-                    "with a `range` too, it would start every joiner at one point: give it for `join = 1` only",
-                ));
-            }
+            check_event(k, e, max_time)?;
         }
         // Stable: events at one step keep the order given.
         let mut order: Vec<usize> = (0..events.len()).collect();
@@ -229,76 +319,15 @@ impl Schedule {
                 .try_fold(0usize, usize::checked_add)
                 .ok_or_else(|| EncircleError::invalid("schedule", "joins", "too many pursuers"))?;
         crate::limits::check_batch(1, total, 0)?;
-        let (mut entered, mut present) = (initial, initial);
-        let mut named_gone = vec![false; total];
+        let mut counts = Counts {
+            entered: initial,
+            present: initial,
+            named_gone: vec![false; total],
+        };
         let mut timed = Vec::with_capacity(events.len());
         for k in order {
             let e = &events[k];
-            let name = |key: &str| format!("schedule[{k}].{key}");
-            let action = match (&e.join, &e.leave) {
-                (Some(count), _) => {
-                    let first = entered;
-                    entered += count;
-                    present += count;
-                    Action::Join {
-                        first,
-                        count: *count,
-                        range: e.range,
-                        angle: e.angle,
-                        bearing: e.bearing,
-                    }
-                }
-                (None, Some(Leave::Count(count))) => {
-                    if *count == 0 || *count > present {
-                        return Err(EncircleError::invalid(
-                            &name("leave"),
-                            count,
-                            &format!(
-                                "must be in [1, {present}]: the pursuers present at {} s",
-                                e.time
-                            ),
-                        ));
-                    }
-                    present -= count;
-                    Action::LeaveDrawn(*count)
-                }
-                (None, Some(Leave::Indices(list))) => {
-                    if list.is_empty() {
-                        return Err(EncircleError::invalid(
-                            &name("leave"),
-                            "[]",
-                            "must name at least one pursuer",
-                        ));
-                    }
-                    for &i in list {
-                        if i >= entered || named_gone[i] {
-                            return Err(EncircleError::invalid(
-                                &name("leave"),
-                                i,
-                                &format!(
-                                    "must name a pursuer present at {} s: one of 0..{entered} that no earlier \
-                                     `leave` list removed, each once",
-                                    e.time
-                                ),
-                            ));
-                        }
-                        named_gone[i] = true;
-                    }
-                    if list.len() > present {
-                        return Err(EncircleError::invalid(
-                            &name("leave"),
-                            format!("{list:?}"),
-                            &format!(
-                                "removes more than the {present} pursuers present at {} s",
-                                e.time
-                            ),
-                        ));
-                    }
-                    present -= list.len();
-                    Action::LeaveNamed(list.clone())
-                }
-                (None, None) => unreachable!("checked above"),
-            };
+            let action = counts.action(k, e)?;
             let step = step_of(e.time, dt);
             timed.push(Timed {
                 step,

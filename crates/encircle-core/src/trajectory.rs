@@ -144,19 +144,8 @@ pub fn simulate_with(
     )
 }
 
-/// [`simulate_with`] under a schedule of joining and leaving pursuers ([`crate::schedule`]),
-/// whose draws come from `rng` (the RL env's: environment 0's stream after the initial
-/// states): `initial` holds the pursuers present at the start, and the trajectory all of
-/// them, the joiners included (parked on the target, inactive, until they join).
-pub fn simulate_scheduled(
-    initial: &[PursuerState],
-    target: TargetState,
-    params: GuidanceParams,
-    options: SimOptions,
-    obstacles: &[Obstacle],
-    schedule: Option<(Schedule, rand_chacha::ChaCha8Rng)>,
-    mut between_chunks: impl FnMut(usize) -> Result<()>,
-) -> Result<Trajectory> {
+/// The run's size and options that are checked before anything is built.
+fn check_shape(initial: &[PursuerState], options: &SimOptions) -> Result<()> {
     require_positive("dt", options.dt)?;
     if options.steps == 0 {
         return Err(EncircleError::invalid(
@@ -172,17 +161,19 @@ pub fn simulate_scheduled(
             "needs at least one pursuer, shape (n, 3)",
         ));
     }
-    let (schedule, rng) = schedule.unzip();
-    if let Some(s) = schedule.as_ref().filter(|s| s.initial != initial.len()) {
-        return Err(EncircleError::invalid(
-            "states",
-            format!("{} pursuers", initial.len()),
-            &format!("the schedule starts with {}", s.initial),
-        ));
-    }
-    let n = schedule.as_ref().map_or(initial.len(), |s| s.total);
+    Ok(())
+}
+
+/// The memory of `bodies` recorded bodies over the run and the coordinates it can reach.
+fn check_run(
+    initial: &[PursuerState],
+    target: TargetState,
+    params: GuidanceParams,
+    options: &SimOptions,
+    bodies: usize,
+) -> Result<()> {
     // An obstacle's samples take less room than a pursuer's.
-    limits::check_trajectory(options.steps, n + obstacles.len())?;
+    limits::check_trajectory(options.steps, bodies)?;
     for (k, s) in initial.iter().enumerate() {
         require_coordinates(&format!("states[{k}]"), &[s.x, s.y])?;
     }
@@ -206,6 +197,69 @@ pub fn simulate_scheduled(
             ),
         ));
     }
+    Ok(())
+}
+
+impl Trajectory {
+    /// A trajectory of `n` pursuers over `steps` steps of `dt` [s] about the desired radius
+    /// `radius` [m], with room for every sample and none recorded yet.
+    fn empty(
+        n: usize,
+        steps: usize,
+        dt: f64,
+        radius: f64,
+        obstacles: &[Obstacle],
+        sim: &BatchSim,
+    ) -> Self {
+        let m = obstacles.len();
+        Trajectory {
+            n,
+            steps,
+            dt,
+            radius,
+            target: sim.world(0).target(),
+            target_states: Vec::with_capacity((steps + 1) * 2),
+            states: Vec::with_capacity((steps + 1) * n * 3),
+            accel: Vec::with_capacity(steps * n),
+            sliding: Vec::with_capacity(steps * n),
+            nearest: Vec::with_capacity(steps * n),
+            range_error: Vec::with_capacity((steps + 1) * n),
+            los_angle: Vec::with_capacity((steps + 1) * n),
+            bearing: Vec::with_capacity((steps + 1) * n),
+            min_distance: Vec::with_capacity(steps + 1),
+            obstacle_radius: obstacles.iter().map(Obstacle::radius).collect(),
+            obstacles: Vec::with_capacity((steps + 1) * m * 2),
+            active: Vec::with_capacity((steps + 1) * n),
+            agents: Vec::new(),
+            summary: sim.summary(0),
+        }
+    }
+}
+
+/// [`simulate_with`] under a schedule of joining and leaving pursuers ([`crate::schedule`]),
+/// whose draws come from `rng` (the RL env's: environment 0's stream after the initial
+/// states): `initial` holds the pursuers present at the start, and the trajectory all of
+/// them, the joiners included (parked on the target, inactive, until they join).
+pub fn simulate_scheduled(
+    initial: &[PursuerState],
+    target: TargetState,
+    params: GuidanceParams,
+    options: SimOptions,
+    obstacles: &[Obstacle],
+    schedule: Option<(Schedule, rand_chacha::ChaCha8Rng)>,
+    mut between_chunks: impl FnMut(usize) -> Result<()>,
+) -> Result<Trajectory> {
+    check_shape(initial, &options)?;
+    let (schedule, rng) = schedule.unzip();
+    if let Some(s) = schedule.as_ref().filter(|s| s.initial != initial.len()) {
+        return Err(EncircleError::invalid(
+            "states",
+            format!("{} pursuers", initial.len()),
+            &format!("the schedule starts with {}", s.initial),
+        ));
+    }
+    let n = schedule.as_ref().map_or(initial.len(), |s| s.total);
+    check_run(initial, target, params, &options, n + obstacles.len())?;
     let config = BatchConfig {
         dt: options.dt,
         collision_radius: options.collision_radius,
@@ -226,29 +280,8 @@ pub fn simulate_scheduled(
     }
     sim.reset_env(0, initial, target)?;
     sim.set_obstacles(0, obstacles)?;
-    let m = obstacles.len();
     let steps = options.steps;
-    let mut traj = Trajectory {
-        n,
-        steps,
-        dt: options.dt,
-        radius: params.radius,
-        target: sim.world(0).target(),
-        target_states: Vec::with_capacity((steps + 1) * 2),
-        states: Vec::with_capacity((steps + 1) * n * 3),
-        accel: Vec::with_capacity(steps * n),
-        sliding: Vec::with_capacity(steps * n),
-        nearest: Vec::with_capacity(steps * n),
-        range_error: Vec::with_capacity((steps + 1) * n),
-        los_angle: Vec::with_capacity((steps + 1) * n),
-        bearing: Vec::with_capacity((steps + 1) * n),
-        min_distance: Vec::with_capacity(steps + 1),
-        obstacle_radius: obstacles.iter().map(Obstacle::radius).collect(),
-        obstacles: Vec::with_capacity((steps + 1) * m * 2),
-        active: Vec::with_capacity((steps + 1) * n),
-        agents: Vec::new(),
-        summary: sim.summary(0),
-    };
+    let mut traj = Trajectory::empty(n, steps, options.dt, params.radius, obstacles, &sim);
     let cell = params.sensing_range.max(options.collision_radius);
     let record_sample = |sim: &mut BatchSim, traj: &mut Trajectory| {
         let world = sim.world(0);
