@@ -12,10 +12,10 @@ radius 5 m) at several swarm sizes n, on one engine thread. Two parts:
   :data:`FILTERS`, on the held-out seeds: collisions, enclosed fraction, interventions and
   infeasible steps per episode.
 
-Every count has its Wilson 95 % interval. Where ``cargo`` is on PATH, each held-out start is
-also checked by the core's ``encircle_core::recoverable::unrecoverable_pair`` (the Rust example
-``recoverable_starts``; docs/swarm.md gives the test), and the collisions from starts not proven
-unrecoverable are reported beside the raw ones.
+Every count has its Wilson 95 % interval. Each held-out record says whether its start is proven
+unrecoverable (``EpisodeRecord.unrecoverable_start``, from ``encircle.unrecoverable_pair``;
+docs/swarm.md gives the test), and the collisions from the other starts are reported beside
+the raw ones.
 
 It writes ``docs/results/swarm-baselines.json`` (and ``swarm-filters.json``) and the tables
 between the markers ``<!-- swarm-study:PART:begin -->`` / ``end`` of ``docs/swarm.md``.
@@ -35,8 +35,6 @@ import argparse
 import json
 import math
 import re
-import shutil
-import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -138,24 +136,11 @@ FILTERS = ("none", "reciprocal", "priority")
 LAWS = {"paper's law": "sliding-mode", "no-avoidance law": "no-avoidance"}
 
 
-def unrecoverable(n: int, first: int, count: int) -> dict[int, list[int]] | None:
-    """Seeds of first..first+count-1 whose start the core proves unrecoverable, with the pair;
-    None when cargo is not available."""
-    cargo = shutil.which("cargo")
-    if cargo is None:
-        return None
-    command = [cargo, "run", "--release", "--locked", "--quiet", "-p", "encircle-core"]
-    command += ["--example", "recoverable_starts", "--", "random-annulus"]
-    command += [str(n), str(first), str(count), str(COLLISION_RADIUS)]
-    out = subprocess.run(command, cwd=ROOT, check=True, capture_output=True, text=True)
-    return {int(k): v for k, v in json.loads(out.stdout)["unrecoverable"].items()}
-
-
 def interval(k: int, n: int) -> list[float]:
     return [round(x, 4) for x in wilson_interval(k, n)]
 
 
-def summary(records: list[EpisodeRecord], flagged: dict[int, list[int]] | None) -> dict:
+def summary(records: list[EpisodeRecord], held_out: bool) -> dict:
     """Counts and rates of one cell, with Wilson 95 % intervals."""
     n = len(records)
     coll = sum(r.collision for r in records)
@@ -177,8 +162,8 @@ def summary(records: list[EpisodeRecord], flagged: dict[int, list[int]] | None) 
         "intervention_rate": sum(r.filter_intervention_rate for r in records) / n,
         "infeasible_steps_per_episode": sum(r.filter_infeasible_steps for r in records) / n,
     }
-    if flagged is not None:
-        kept = [r for r in records if r.seed not in flagged]
+    if held_out:
+        kept = [r for r in records if not r.unrecoverable_start]
         kept_coll = sum(r.collision for r in kept)
         out["unrecoverable_starts"] = n - len(kept)
         out["recoverable_collisions"] = kept_coll
@@ -205,14 +190,13 @@ def baselines(sizes: list[int], search: int, held_out: int) -> dict[str, Any]:
     with tqdm(total=total, desc="baselines", unit="episode") as bar:
         for n in sizes:
             search_seeds = list(range(SEARCH_SEED, SEARCH_SEED + search))
-            tried = {c.name: summary(evaluate(c, n, search_seeds, bar), None) for c in CANDIDATES}
+            tried = {c.name: summary(evaluate(c, n, search_seeds, bar), False) for c in CANDIDATES}
             best = max(CANDIDATES, key=lambda c: rank(tried[c.name]))
             held = list(range(HELD_OUT_SEED, HELD_OUT_SEED + held_out))
-            flagged = unrecoverable(n, HELD_OUT_SEED, held_out)
             out["sizes"][str(n)] = {
                 "search": tried,
                 "pick": best.name,
-                "held_out": summary(evaluate(best, n, held, bar), flagged),
+                "held_out": summary(evaluate(best, n, held, bar), True),
             }
             tqdm.write(json.dumps({n: out["sizes"][str(n)]["held_out"]}))
     return out
@@ -229,12 +213,11 @@ def filters(sizes: list[int], episodes: int) -> dict[str, Any]:
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
     cells = [(n, law, kind) for n in sizes for law in LAWS for kind in FILTERS]
     out: dict[str, Any] = {"episodes": episodes, "cells": []}
-    flags = {n: unrecoverable(n, HELD_OUT_SEED, episodes) for n in sizes}
     with tqdm(total=len(cells) * episodes, desc="filters", unit="episode") as bar:
         for n, law, kind in cells:
             keywords = {} if kind == "none" else {"safety_filter": kind}
             candidate = Candidate(f"{law} + {kind}", LAWS[law], None, keywords)
-            cell = summary(evaluate(candidate, n, seeds, bar), flags[n])
+            cell = summary(evaluate(candidate, n, seeds, bar), True)
             out["cells"].append({"n": n, "law": law, "filter": kind, **cell})
     return out
 

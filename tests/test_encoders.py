@@ -72,6 +72,14 @@ def test_deepsets_needs_raw_observations_and_a_known_name():
         experiment.PPOTable(encoder="attention")
 
 
+def test_encoder_width_acts_with_deepsets_and_is_refused_without():
+    with pytest.raises(ConfigError, match=r"ppo\.encoder_width = 32"):
+        experiment.PPOTable(encoder_width=32)
+    assert experiment.PPOTable(encoder="deepsets").width == experiment.DEEPSETS_WIDTH
+    built = training.build(encoder="deepsets", encoder_width=8, neighbours=3, **SMALL)[0]
+    assert built.policy.pi_features_extractor.features_dim == HEAD + 8
+
+
 def test_trained_deepsets_policy_round_trips_the_safe_format(tmp_path: Path):
     path = training.train(
         out=tmp_path / "run",

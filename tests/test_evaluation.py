@@ -60,6 +60,38 @@ def test_report_fields():
     assert "no-avoidance" in table and table.count("\n") == 3
 
 
+def test_unrecoverable_starts_are_flagged_and_left_out_of_the_recoverable_rate():
+    import encircle
+
+    # n = 40 on the annulus: some of these starts hold a pair that cannot be kept 5 m apart.
+    law = evaluation.Controller("no-avoidance")
+    records = evaluation.run_episodes(law, range(60), n_pursuers=40, max_time=10.0, batch=30)
+    scenario = encircle.Scenario("random-annulus").with_n_pursuers(40)
+    for r in records:
+        start = scenario.initial_states(seed=r.seed)
+        proven = encircle.unrecoverable_pair(start, GuidanceParams(), 5.0) is not None
+        assert r.unrecoverable_start == proven
+    flagged = [r for r in records if r.unrecoverable_start]
+    assert flagged and all(r.collision for r in flagged)  # a proof: no controller avoids it
+    report = evaluation.report(records)["recoverable"]
+    assert report["unrecoverable_starts"] == len(flagged)
+    assert report["collisions"] == sum(r.collision for r in records) - len(flagged)
+    row = evaluation.report_markdown([evaluation.report(records)]).splitlines()[-1]
+    assert row.split("|")[4].strip() == f"{report['collisions']}/{len(records) - len(flagged)}"
+
+
+def test_unrecoverable_pair_on_constructed_encounters():
+    import encircle
+
+    params = GuidanceParams()  # 40 m/s, 50 m/s^2: turn radius 32 m
+    head_on = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, math.pi]])
+    assert encircle.unrecoverable_pair(head_on, params, 5.0) == (0, 1)
+    apart = np.array([[0.0, 0.0, 0.0], [0.0, 200.0, 0.0]])
+    assert encircle.unrecoverable_pair(apart, params, 5.0) is None
+    with pytest.raises(encircle.ConfigError, match="margin"):
+        encircle.unrecoverable_pair(head_on, params, -1.0)
+
+
 def test_unknown_controller():
     with pytest.raises(UnknownOptionError, match="unknown controller `pid`"):
         evaluation.load_controller("pid")

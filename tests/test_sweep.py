@@ -267,3 +267,64 @@ name = "residual"
     (files / "sweep.toml").write_text(sweep_text(variants=variants.replace('"direct.toml"', "3")))
     with pytest.raises(ConfigError, match=r"variant\[0\]\.experiment = 3 must be the path"):
         load_sweep(files / "sweep.toml")
+
+
+MATRIX = 'n_pursuers = [3, 40]\nsafety_filters = ["none", "priority"]'
+
+
+def test_the_generalisation_matrix_evaluates_every_size_and_filter(files: Path) -> None:
+    from encircle.learning.sweep import run_baselines, run_trial, write_report
+
+    text = sweep_text(variants=None, heldout=MATRIX).replace("[0, 1]", "[0]")
+    (files / "sweep.toml").write_text(text)
+    sweep = load_sweep(files / "sweep.toml")
+    assert sweep.heldout.cells == [(3, "none"), (3, "priority"), (40, "none"), (40, "priority")]
+    out = files / "out"
+    out.mkdir()
+    plan = sweep.plan(out)
+    (out / "sweep.json").write_text(json.dumps(plan))
+    run_baselines(plan)
+    run_trial(plan, "scale-20", 0)
+    held = json.loads((out / "scale-20" / "s0" / "heldout.json").read_text())
+    assert set(held["matrix"]) == {"n3-none", "n3-priority", "n40-none", "n40-priority"}
+    # Each cell is the evaluation at its size with its filter, nothing else changed.
+    policy = evaluation.load_controller(str(out / "scale-20" / "s0" / "policy.safetensors"))
+    episodes = heldout_config(sweep.experiment, 5.0, sweep.experiments["scale-20"].env.params)
+    for n, f in sweep.heldout.cells:
+        direct = evaluate(policy, episodes.replace(n_pursuers=n, safety_filter=f), sweep.heldout)
+        stored = held["matrix"][f"n{n}-{f}"]["final"]["report"]
+        assert json.dumps(stored, sort_keys=True) == json.dumps(direct["report"], sort_keys=True)
+    filtered = held["matrix"]["n40-priority"]["final"]["report"]["filter"]
+    assert filtered["intervention_rate"] > 0.0
+    assert held["matrix"]["n40-none"]["final"]["report"]["filter"]["intervention_rate"] == 0.0
+    law = json.loads((out / "baselines" / "sliding-mode.json").read_text())
+    assert law["matrix"]["n3-none"]["report"]["episodes"] == 6
+    write_report(out)
+    results = json.loads((out / "results.json").read_text())["matrix"]
+    assert results["sizes"] == [3, 40]
+    rows = {(r["controller"], r["safety_filter"]): r for r in results["rows"]}
+    assert set(rows) >= {("scale-20 (final)", "priority"), ("remedied", "none")}
+    cell = rows[("scale-20 (final)", "priority")]["cells"]["40"]
+    expected = held["matrix"]["n40-priority"]["final"]["rates"]["5m"]["rate"]
+    assert cell["seeds"] == 1 and cell["collision_rate"]["mean"] == pytest.approx(expected)
+    page = (out / "results.md").read_text()
+    assert "## Generalisation matrix" in page and "| n = 3 | n = 40 |" in page
+    assert (out / "matrix.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize(
+    ("heldout", "names"),
+    [
+        ("n_pursuers = [0]", "heldout.n_pursuers"),
+        ("n_pursuers = [3, 3]", "heldout.n_pursuers"),
+        ('n_pursuers = [3]\nsafety_filters = ["bogus"]', "worst-case"),
+        ('safety_filters = ["none"]', "needs heldout.n_pursuers"),
+        ("n_pursuers = [100000000]", "n = 100000000"),
+    ],
+)
+def test_bad_matrix_cells_are_refused_before_anything_runs(
+    files: Path, heldout: str, names: str
+) -> None:
+    (files / "bad.toml").write_text(sweep_text(heldout=heldout))
+    with pytest.raises(ConfigError, match=re.escape(names)):
+        load_sweep(files / "bad.toml")

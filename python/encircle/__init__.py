@@ -40,6 +40,7 @@ from encircle._native import (
     nearest_colliding,
     set_memory_limit,
     simulate,
+    unrecoverable_pair,
 )
 from encircle.exceptions import (
     ActionError,
@@ -93,6 +94,7 @@ __all__ = [
     "parallel_env",
     "set_memory_limit",
     "simulate",
+    "unrecoverable_pair",
 ]
 
 

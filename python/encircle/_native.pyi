@@ -181,6 +181,9 @@ def guidance_accel(
 def nearest_colliding(
     states: npt.ArrayLike, sensing_range: float, target: tuple[float, float] = (0.0, 0.0)
 ) -> npt.NDArray[np.int64]: ...
+def unrecoverable_pair(
+    states: npt.ArrayLike, params: GuidanceParams, margin: float
+) -> tuple[int, int] | None: ...
 def simulate(
     states: npt.ArrayLike,
     params: GuidanceParams,

@@ -38,7 +38,8 @@
 //!
 //! Instead of `[[pursuers]]`, a `[random_annulus]` table draws them from a seed:
 //! `n` (default 6), `range = [200.0, 700.0]` [m], `bearing = [0.05, 1.5707963267948966]` [rad];
-//! the polar angle is uniform on [0, 2 pi).
+//! the polar angle is uniform on [0, 2 pi). `min_separation` [m] (default 0: off) redraws a
+//! pursuer that starts closer than that to one drawn before it ([`RandomAnnulus`]).
 //!
 //! An `[obstacles]` table adds dynamic obstacles ([`crate::obstacles`]): `count`, `radius` [m],
 //! `speed` (in units of v) and `motion = "line"` or `"circle"`, drawn at each reset, or
@@ -168,6 +169,25 @@ pub struct RandomAnnulus {
     pub range: [f64; 2],
     /// Bearing interval [rad]. Default [0.05, pi/2].
     pub bearing: [f64; 2],
+    /// Smallest distance [m] between two starting pursuers. Default 0 (off: every seed draws
+    /// what it drew before this option). A pursuer drawn closer than this to one drawn before
+    /// it is drawn again, at most [`MAX_REDRAWS`] times (the last draw stands after that);
+    /// validation refuses a separation whose discs would cover more than
+    /// [`MAX_SEPARATION_COVER`] of the annulus, where redraws would run out.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub min_separation: f64,
+}
+
+/// Redraws of one pursuer under [`RandomAnnulus::min_separation`].
+pub const MAX_REDRAWS: usize = 1000;
+
+/// The largest fraction of the annulus' area that `n` discs of diameter
+/// [`RandomAnnulus::min_separation`] may cover (random sequential packing jams near 0.55, and
+/// redraws grow fast well before).
+pub const MAX_SEPARATION_COVER: f64 = 0.3;
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for RandomAnnulus {
@@ -176,6 +196,60 @@ impl Default for RandomAnnulus {
             n: 6,
             range: [200.0, 700.0],
             bearing: [0.05, FRAC_PI_2],
+            min_separation: 0.0,
+        }
+    }
+}
+
+impl RandomAnnulus {
+    /// `Ok` if `min_separation` is finite, >= 0 and leaves room for `n` pursuers
+    /// ([`MAX_SEPARATION_COVER`]).
+    fn check_separation(&self) -> Result<()> {
+        let s = self.min_separation;
+        let area = PI * (self.range[1].powi(2) - self.range[0].powi(2));
+        let cover = self.n as f64 * PI * (s / 2.0).powi(2);
+        if !(s.is_finite() && s >= 0.0) || (s > 0.0 && cover > MAX_SEPARATION_COVER * area) {
+            return Err(EncircleError::invalid(
+                "random_annulus.min_separation",
+                number(s),
+                &format!(
+                    "must be >= 0 [m] and small enough that {} discs of that diameter cover at                      most {MAX_SEPARATION_COVER} of the annulus {:?} m",
+                    self.n, self.range
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// One pursuer's polar draw, in the fixed order (range, angle, bearing) that keeps seeds
+    /// stable across versions.
+    fn draw(&self, rng: &mut ChaCha8Rng) -> InitialPursuer {
+        let range = rng.random_range(self.range[0]..=self.range[1]);
+        let angle = rng.random_range(0.0..2.0 * PI);
+        let bearing = rng.random_range(self.bearing[0]..=self.bearing[1]);
+        InitialPursuer::Polar {
+            range,
+            angle,
+            bearing,
+        }
+    }
+
+    /// Fills `out` around `target`, redrawing a pursuer closer than `min_separation` to an
+    /// earlier one (none is redrawn when it is 0, so the stream is the one of old).
+    fn fill(&self, target: &TargetState, rng: &mut ChaCha8Rng, out: &mut [PursuerState]) {
+        let min_sq = self.min_separation * self.min_separation;
+        for k in 0..out.len() {
+            for _ in 0..=MAX_REDRAWS {
+                out[k] = self.draw(rng).state(target);
+                let (placed, rest) = out.split_at(k);
+                let p = &rest[0];
+                if placed
+                    .iter()
+                    .all(|q| (p.x - q.x).powi(2) + (p.y - q.y).powi(2) >= min_sq)
+                {
+                    break;
+                }
+            }
         }
     }
 }
@@ -188,6 +262,7 @@ struct RandomAnnulusEntry {
     n: Option<usize>,
     range: Option<Vec<f64>>,
     bearing: Option<Vec<f64>>,
+    min_separation: Option<f64>,
 }
 
 impl RandomAnnulusEntry {
@@ -207,6 +282,7 @@ impl RandomAnnulusEntry {
             n: self.n.unwrap_or(defaults.n),
             range: pair("random_annulus.range", self.range, defaults.range)?,
             bearing: pair("random_annulus.bearing", self.bearing, defaults.bearing)?,
+            min_separation: self.min_separation.unwrap_or(defaults.min_separation),
         })
     }
 }
@@ -584,6 +660,7 @@ impl Scenario {
                     ));
                 }
                 require_interval("random_annulus.bearing", a.bearing)?;
+                a.check_separation()?;
             }
         }
         if let Some(obstacles) = &self.obstacles {
@@ -679,20 +756,7 @@ impl Scenario {
                     *slot = p.state(&self.target);
                 }
             }
-            Layout::RandomAnnulus(a) => {
-                for slot in out.iter_mut() {
-                    // Fixed draw order (range, angle, bearing) keeps seeds stable across versions.
-                    let range = rng.random_range(a.range[0]..=a.range[1]);
-                    let angle = rng.random_range(0.0..2.0 * PI);
-                    let bearing = rng.random_range(a.bearing[0]..=a.bearing[1]);
-                    *slot = InitialPursuer::Polar {
-                        range,
-                        angle,
-                        bearing,
-                    }
-                    .state(&self.target);
-                }
-            }
+            Layout::RandomAnnulus(a) => a.fill(&self.target, rng, out),
         }
     }
 
@@ -1058,6 +1122,40 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(both.contains("exactly one"), "{both}");
+    }
+
+    #[test]
+    fn min_separation_keeps_pursuers_apart_and_zero_changes_nothing() {
+        let base = Scenario::builtin("random-annulus")
+            .unwrap()
+            .with_num_pursuers(40)
+            .unwrap();
+        let off = annulus("n = 40\nmin_separation = 0.0").unwrap();
+        assert_eq!(off.initial_states(7), base.initial_states(7));
+        let closest = |s: &[PursuerState]| {
+            let mut best = f64::INFINITY;
+            for (i, a) in s.iter().enumerate() {
+                for b in &s[i + 1..] {
+                    best = best.min((a.x - b.x).hypot(a.y - b.y));
+                }
+            }
+            best
+        };
+        let on = annulus("n = 40\nmin_separation = 30.0").unwrap();
+        for seed in 0..50 {
+            assert!(closest(&on.initial_states(seed)) >= 30.0, "seed {seed}");
+        }
+        // Without it some seed of 50 starts a pair closer than 30 m.
+        assert!((0..50).any(|seed| closest(&base.initial_states(seed)) < 30.0));
+        for bad in ["-1.0", "nan", "400.0"] {
+            let err = annulus(&format!("n = 40\nmin_separation = {bad}")).unwrap_err();
+            assert!(
+                err.to_string().contains("random_annulus.min_separation"),
+                "{err}"
+            );
+        }
+        let back = Scenario::from_toml(&on.to_toml(), "back.toml").unwrap();
+        assert_eq!(back, on);
     }
 
     fn annulus(table: &str) -> Result<Scenario> {

@@ -159,6 +159,7 @@ pub mod arg {
         width: f64 = real;
         sensing_range: f64 = real;
         accel_max: f64 = real;
+        margin: f64 = real;
         boundary_layer: f64 = real;
         avoidance: bool = boolean;
         rotation_guard: f64 = real;

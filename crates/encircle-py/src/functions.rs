@@ -1,10 +1,12 @@
 //! Module-level functions: the law and Algorithm 1 on one configuration, and a recorded run.
 
 use encircle_core::batch::{BatchConfig, BatchSim};
+use encircle_core::error::require_non_negative;
 use encircle_core::guidance::GuidanceParams;
 use encircle_core::kinematics::{PursuerState, TargetState};
 use encircle_core::laws::LawKind;
 use encircle_core::limits;
+use encircle_core::recoverable;
 use encircle_core::trajectory::{simulate_with, SimOptions};
 use encircle_core::EncircleError;
 use numpy::{IntoPyArray, PyArray1};
@@ -88,6 +90,33 @@ pub fn nearest_colliding<'py>(
                 .collect::<Vec<i64>>())
         })?;
         Ok(nearest.into_pyarray(py))
+    })
+}
+
+/// The first pair `(i, j)`, `i < j`, of `states` that no pair of manoeuvres at the speed
+/// `params.speed` [m/s] with `|a| <= params.accel_max` [m/s^2] can keep `margin` [m] apart,
+/// or None when no pair is proven so (a proof, never a guess: see
+/// `encircle_core::recoverable`). A start with such a pair is *unrecoverable*: every
+/// controller collides from it at radius `margin`.
+///
+/// `states` is an (n, 3) array of [x, y, heading] rows (m, m, rad); `margin` >= 0.
+#[pyfunction]
+#[pyo3(signature = (states, params, margin), text_signature = "(states, params, margin)")]
+pub fn unrecoverable_pair(
+    py: Python<'_>,
+    states: &Bound<'_, PyAny>,
+    params: &PyGuidanceParams,
+    #[pyo3(from_py_with = arg::margin)] margin: f64,
+) -> PyResult<Option<(usize, usize)>> {
+    guarded(|| {
+        let states = states_from_array("states", states)?;
+        require_non_negative("margin", margin).map_err(PyEncircleError)?;
+        let (speed, accel_max) = (params.0.speed, params.0.accel_max);
+        Ok(detached(py, move || {
+            Ok(recoverable::unrecoverable_pair(
+                &states, speed, accel_max, margin,
+            ))
+        })?)
     })
 }
 

@@ -21,7 +21,7 @@ mod _native {
     #[pymodule_export]
     use crate::functions::{
         _panic, guidance_accel, law_names, memory_limit, nearest_colliding, set_memory_limit,
-        simulate,
+        simulate, unrecoverable_pair,
     };
     #[pymodule_export]
     use crate::params::PyGuidanceParams;

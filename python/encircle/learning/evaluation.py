@@ -21,6 +21,12 @@ pursuer that comes closer than ``collision_radius`` to an obstacle's disc collid
 record's ``collision`` (and ``colliding_pursuers``) count both kinds, and
 ``obstacle_collisions`` is the number of pursuers that hit an obstacle, so an episode with
 ``obstacle_collisions > 0`` always has ``collision``.
+
+Each record also says whether its start is **unrecoverable**: a pair of the pursuers present at
+t = 0 that no pair of bounded-turn manoeuvres can keep ``collision_radius`` apart
+(:func:`encircle.unrecoverable_pair`, a proof; ``docs/swarm.md`` gives the test). No controller
+avoids a collision from such a start, so the report gives the collision rate from the other
+starts (``recoverable``) beside the raw one.
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from encircle import _native
-from encircle._native import law_names
+from encircle._native import law_names, unrecoverable_pair
 from encircle.analysis import wilson_interval  # re-exported: users import it from here
 from encircle.config import FILTER_FIELDS, PERTURBATION_FIELDS, EnvConfig, env_config, group
 from encircle.exceptions import PolicyError, UnknownOptionError
@@ -122,6 +128,8 @@ class EpisodeRecord:
     # Per event of the schedule: from the event until every active pursuer is enclosed again
     # [s], None if never; empty without a schedule.
     reenclose_times: tuple[float | None, ...] = ()
+    # Two pursuers of the start can no longer be kept collision_radius apart (proven).
+    unrecoverable_start: bool = False
 
 
 def run_episodes(
@@ -205,6 +213,7 @@ def _run_batch(
         autoreset_mode="disabled",
     )
     env.reset(seed=list(seeds))
+    unrecoverable = _unrecoverable_starts(env)
     n, d = env.n_pursuers, env.obs_dim
     for _ in range(env.max_steps):
         if controller.policy is None:
@@ -212,7 +221,21 @@ def _run_batch(
         else:
             actions = controller.policy.act(env.obs.reshape(-1, d))
             env.step(np.clip(actions, -1.0, 1.0).reshape(len(seeds), n))
-    return [_record(controller.name, s, env.summary(e)) for e, s in enumerate(seeds)]
+    return [
+        _record(controller.name, s, env.summary(e), unrecoverable[e]) for e, s in enumerate(seeds)
+    ]
+
+
+def _unrecoverable_starts(env: _native.EnvBatch) -> list[bool]:
+    """Per environment just reset: whether its start is proven unrecoverable at the collision
+    radius (among the pursuers present at t = 0)."""
+    states, params, margin = env.states(), env.params, env.collision_radius
+    flags = []
+    for e in range(env.num_envs):
+        present = np.asarray(env.active(e)) if env.has_schedule else slice(None)
+        start = states[e][present]
+        flags.append(len(start) > 1 and unrecoverable_pair(start, params, margin) is not None)
+    return flags
 
 
 def _longest_decision(max_time: float, dt: float) -> float:
@@ -224,7 +247,7 @@ def _longest_decision(max_time: float, dt: float) -> float:
     return dt
 
 
-def _record(name: str, seed: int, m: dict[str, Any]) -> EpisodeRecord:
+def _record(name: str, seed: int, m: dict[str, Any], unrecoverable: bool) -> EpisodeRecord:
     enclosed = m["time_to_enclose"] is not None
     return EpisodeRecord(
         controller=name,
@@ -245,6 +268,7 @@ def _record(name: str, seed: int, m: dict[str, Any]) -> EpisodeRecord:
         tracking_error=m["tracking_error"],
         obstacle_collisions=int(m["obstacle_collisions"]),
         reenclose_times=tuple(m["reenclose_times"]),
+        unrecoverable_start=unrecoverable,
     )
 
 
@@ -256,6 +280,8 @@ def report(records: Iterable[EpisodeRecord], **settings: Any) -> dict[str, Any]:
     successes = sum(r.success for r in recs)
     dist = np.array([r.min_distance for r in recs])
     times = np.array([r.time_to_enclose for r in recs if r.time_to_enclose is not None])
+    recoverable = [r for r in recs if not r.unrecoverable_start]
+    kept = sum(r.collision for r in recoverable)
 
     def mean(values: Iterable[float]) -> float:
         arr = np.fromiter(values, dtype=float)
@@ -276,6 +302,12 @@ def report(records: Iterable[EpisodeRecord], **settings: Any) -> dict[str, Any]:
         "collision_rate": collisions / n if n else math.nan,
         "collision_rate_ci95": list(wilson_interval(collisions, n)),
         "collisions": collisions,
+        "recoverable": {
+            "unrecoverable_starts": n - len(recoverable),
+            "collisions": kept,
+            "collision_rate": kept / len(recoverable) if recoverable else math.nan,
+            "collision_rate_ci95": list(wilson_interval(kept, len(recoverable))),
+        },
         "success_rate": successes / n if n else math.nan,
         "success_rate_ci95": list(wilson_interval(successes, n)),
         "min_separation": {
@@ -306,12 +338,13 @@ def report(records: Iterable[EpisodeRecord], **settings: Any) -> dict[str, Any]:
 def report_markdown(reports: Sequence[dict[str, Any]]) -> str:
     """A markdown table comparing several reports."""
     head = (
-        "| controller | episodes | collision rate [95% CI] | success rate"
+        "| controller | episodes | collision rate [95% CI] | from recoverable starts"
+        " | success rate"
         " | min sep. p5 / median [m] | time to enclose median [s] (enclosed)"
         " | effort excess [m/s] | saturated"
         " | reversals | S sign changes [1/s] | filter: intervened, mean correction [m/s^2] |"
     )
-    rule = "|" + "---|" * 11
+    rule = "|" + "---|" * 12
     rows = [head, rule]
     for r in reports:
         lo, hi = r["collision_rate_ci95"]
@@ -319,13 +352,22 @@ def report_markdown(reports: Sequence[dict[str, Any]]) -> str:
         median_tte = "-" if tte["median"] is None else f"{tte['median']:.1f}"
         rows.append(
             f"| {r['controller']} | {r['episodes']} | {r['collision_rate']:.3f} "
-            f"[{lo:.3f}, {hi:.3f}] | {r['success_rate']:.3f} | {_m(sep['p5'])} / "
+            f"[{lo:.3f}, {hi:.3f}] | {_recoverable_cell(r)} | {r['success_rate']:.3f} | "
+            f"{_m(sep['p5'])} / "
             f"{_m(sep['median'])} | {median_tte} ({tte['enclosed_fraction']:.2f}) | "
             f"{r['effort_excess']:.0f} | {r['saturation_fraction']:.3f} | "
             f"{r['rotation_reversals']:.2f} | {r['sliding_sign_changes_per_second']:.1f} | "
             f"{_filter_cell(r)} |"
         )
     return "\n".join(rows) + "\n"
+
+
+def _recoverable_cell(report: dict[str, Any]) -> str:
+    """Collisions over the starts not proven unrecoverable, e.g. ``2/498``."""
+    r = report.get("recoverable")
+    if r is None:
+        return "-"
+    return f"{r['collisions']}/{report['episodes'] - r['unrecoverable_starts']}"
 
 
 def _filter_cell(report: dict[str, Any]) -> str:

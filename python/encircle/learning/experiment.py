@@ -68,6 +68,8 @@ __all__ = [
 
 MODES = ("residual", "direct")
 ACTIVATIONS = ("Tanh", "ReLU")
+#: Features per neighbour of a "deepsets" encoder that gives no ``encoder_width``.
+DEEPSETS_WIDTH = 64
 #: How the policy reads the neighbour slots (:mod:`encircle.learning.encoders`).
 ENCODERS = ("flatten", "deepsets")
 #: The largest training seed: SB3 seeds numpy's global generator with it, whose seeds are
@@ -176,8 +178,9 @@ class PPOTable:
     #: How the policy reads the neighbour slots: "flatten" (one MLP input each) or "deepsets"
     #: (one network per slot, summed: permutation-invariant; needs obs_normalization = false).
     encoder: str = "flatten"
-    #: Features per neighbour of the "deepsets" encoder.
-    encoder_width: int = 64
+    #: Features per neighbour of the "deepsets" encoder; absent: 64 (DEEPSETS_WIDTH). Refused
+    #: with "flatten", which has no such width.
+    encoder_width: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("n_steps", "batch_size", "n_epochs"):
@@ -199,7 +202,18 @@ class PPOTable:
             raise ConfigError(f"ppo.net_arch = {self.net_arch!r} must be layer widths >= 1")
         _choice("ppo.activation", self.activation, ACTIVATIONS)
         _choice("ppo.encoder", self.encoder, ENCODERS)
-        _at_least("ppo.encoder_width", self.encoder_width, 1)
+        if self.encoder_width is not None:
+            if self.encoder != "deepsets":
+                raise ConfigError(
+                    f"ppo.encoder_width = {self.encoder_width!r} sets the width of the "
+                    f'"deepsets" encoder; ppo.encoder = {self.encoder!r} has none'
+                )
+            _at_least("ppo.encoder_width", self.encoder_width, 1)
+
+    @property
+    def width(self) -> int:
+        """The DeepSets encoder's features per neighbour."""
+        return DEEPSETS_WIDTH if self.encoder_width is None else self.encoder_width
 
 
 @dataclass(frozen=True)

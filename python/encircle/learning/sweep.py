@@ -16,6 +16,8 @@ is optional; unknown keys and wrong types are :class:`encircle.ConfigError` nami
     first_seed = 10000
     episodes = 1000
     radii = [5.0, 1.0]                        # collision radii [m] at which rates are given
+    n_pursuers = [3, 6, 12, 20, 40]           # the generalisation matrix (learning.matrix):
+    safety_filters = ["none", "priority"]     # every policy and baseline at each size, filter
 
     [[variant]]                               # one per variant: a name and dotted changes
     name = "sat-100"                          # of the base, as `encircle train --set` takes
@@ -31,7 +33,8 @@ analytic baselines run on the same episodes in the driver (``OUT/baselines/<name
 a law of the engine's registry (:func:`encircle.law_names`): by default the paper's law, the law
 without the repulsion and the law with the remedies of ``GuidanceParams.remedied()``. Finally
 :func:`write_report` writes ``OUT/results.md``, ``OUT/results.json`` and ``OUT/profile.png``
-(the statistics of :mod:`encircle.learning.aggregate`).
+(the statistics of :mod:`encircle.learning.aggregate`), and with ``[heldout] n_pursuers`` the
+generalisation matrix of :mod:`encircle.learning.matrix` (``OUT/matrix.png`` beside it).
 
 The held-out episodes are those of the base experiment's ``[env]`` (scenario, pursuers, episode
 length, enclose tolerance); a learned policy keeps the rest of its own configuration (its
@@ -64,6 +67,7 @@ from encircle import atomic
 from encircle._native import law_names
 from encircle.analysis import wilson_interval
 from encircle.exceptions import ConfigError, EncircleError, UnknownKeywordError, UnknownOptionError
+from encircle.learning import matrix
 from encircle.learning.experiment import (
     Experiment,
     _check_fields,
@@ -98,6 +102,11 @@ class HeldOut:
     radii: list[float] = field(default_factory=lambda: [5.0, 1.0])
     #: Episodes simulated at once.
     batch: int = 250
+    #: Test sizes of the generalisation matrix (encircle.learning.matrix); [] for none.
+    n_pursuers: list[int] = field(default_factory=list)
+    #: Safety filters of the matrix (values of EnvConfig.safety_filter, "none" for off); []
+    #: for the base experiment's own.
+    safety_filters: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.first_seed < 0:
@@ -112,10 +121,36 @@ class HeldOut:
             raise ConfigError(f"heldout.radii = {self.radii!r} must be radii [m], finite and > 0")
         if len(set(self.radii)) < len(self.radii):
             raise ConfigError(f"heldout.radii = {self.radii!r} must be distinct")
+        self._check_matrix()
+
+    def _check_matrix(self) -> None:
+        sizes, filters = self.n_pursuers, self.safety_filters
+        if any(type(n) is not int or n < 1 for n in sizes) or len(set(sizes)) < len(sizes):
+            raise ConfigError(f"heldout.n_pursuers = {sizes!r} must be distinct sizes >= 1")
+        choices = _filter_choices()
+        if any(f not in choices for f in filters) or len(set(filters)) < len(filters):
+            raise ConfigError(
+                f"heldout.safety_filters = {filters!r} must be distinct names among "
+                + ", ".join(choices)
+            )
+        if filters and not sizes:
+            raise ConfigError("heldout.safety_filters needs heldout.n_pursuers (the test sizes)")
+
+    @property
+    def cells(self) -> list[tuple[int, str | None]]:
+        """The (size, filter) cells of the generalisation matrix (none without sizes)."""
+        return matrix.cells(self.n_pursuers, self.safety_filters)
 
     @property
     def seeds(self) -> range:
         return range(self.first_seed, self.first_seed + self.episodes)
+
+
+def _filter_choices() -> list[str]:
+    from encircle.config import EnvConfig
+
+    (doc,) = [f for f in EnvConfig.fields() if f.name == "safety_filter"]
+    return list(doc.choices)
 
 
 @dataclass(frozen=True)
@@ -177,6 +212,11 @@ class Sweep:
             raise ConfigError(f"max_concurrent = {self.max_concurrent!r} must be >= 0")
         if self.bootstrap_reps < 1:
             raise ConfigError(f"bootstrap_reps = {self.bootstrap_reps!r} must be >= 1")
+        for n, f in self.heldout.cells:
+            try:
+                matrix.cell_config(self.experiment.env, n, f)
+            except ConfigError as err:
+                raise type(err)(f"[heldout] cell n = {n}, filter {f}: {err}") from None
         test = self.heldout.seeds
         clash = sorted(s for s in self.seeds if s in test)
         if clash:
@@ -414,6 +454,10 @@ def run_trial(plan: dict[str, Any], variant: str, seed: int) -> dict[str, Any]:
             entry[which] = evaluate(controller, episodes, heldout)
             sidecar = json.loads(path.with_suffix(".json").read_text())
             entry[which]["timesteps"] = sidecar["timesteps"]
+            for n, f in heldout.cells:
+                result = evaluate(controller, matrix.cell_config(episodes, n, f), heldout)
+                cell = entry.setdefault("matrix", {}).setdefault(matrix.cell_key(n, f), {})
+                cell[which] = matrix.cell_result(n, f, result)
     atomic.write_text(folder / "heldout.json", json.dumps(entry, indent=1) + "\n")
     return trial_scalars(entry)
 
@@ -466,8 +510,11 @@ def run_baselines(plan: dict[str, Any]) -> list[Path]:
         if plan.get("resume") and (folder / f"{name}.json").exists():
             continue
         episodes = heldout_config(base, max(heldout.radii))
-        result = evaluate(evaluation.Controller(name), episodes, heldout)
-        entry = {"name": name, "final": result}
+        controller = evaluation.Controller(name)
+        entry: dict[str, Any] = {"name": name, "final": evaluate(controller, episodes, heldout)}
+        for n, f in heldout.cells:
+            result = evaluate(controller, matrix.cell_config(episodes, n, f), heldout)
+            entry.setdefault("matrix", {})[matrix.cell_key(n, f)] = matrix.cell_result(n, f, result)
         written.append(
             atomic.write_text(folder / f"{name}.json", json.dumps(entry, indent=1) + "\n")
         )
@@ -686,6 +733,13 @@ def write_report(out: str | Path) -> list[Path]:
         lines += [f"**Missing trials** (failed or not run): {', '.join(missing)}.", ""]
     lines += ["![performance profile of the minimum separation](profile.png)", ""]
     written = _write_profile(out, plan, baselines, trials)
+    generalisation = matrix.summarize(plan, baselines, trials)
+    largest = max(plan["heldout"]["radii"])
+    lines += matrix.tables(generalisation, largest)
+    if generalisation:
+        with atomic.replacing(out / "matrix.png") as temp:
+            matrix.plot(generalisation, temp, largest=largest)
+        written.append(out / "matrix.png")
     summary = {
         "heldout": plan["heldout"],
         "seeds": plan["seeds"],
@@ -694,6 +748,7 @@ def write_report(out: str | Path) -> list[Path]:
             for name, b in baselines.items()
         },
         "variants": variants,
+        "matrix": generalisation,
         "trials": [
             {
                 "variant": t["variant"],

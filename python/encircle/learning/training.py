@@ -170,7 +170,7 @@ def ppo_arguments(experiment: Experiment) -> dict[str, Any]:
             "log_std_init": experiment.controller.initial_log_std,
             "net_arch": list(p.net_arch),
             "activation_fn": getattr(torch.nn, p.activation),
-            **extractor(p.encoder, experiment.env.neighbours, p.encoder_width),
+            **extractor(p.encoder, experiment.env.neighbours, p.width),
             # A DeepSets encoder has weights: the actor and the critic get one each, as they
             # get separate layers (and the critic's warm-up must not move the actor's).
             "share_features_extractor": p.encoder == "flatten",
