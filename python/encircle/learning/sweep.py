@@ -454,7 +454,8 @@ def run_trial(plan: dict[str, Any], variant: str, seed: int) -> dict[str, Any]:
             entry[which] = evaluate(controller, episodes, heldout)
             sidecar = json.loads(path.with_suffix(".json").read_text())
             entry[which]["timesteps"] = sidecar["timesteps"]
-            for n, f in heldout.cells:
+            # The matrix shows final policies: `best` is selected at the training size.
+            for n, f in heldout.cells if which == "final" else []:
                 result = evaluate(controller, matrix.cell_config(episodes, n, f), heldout)
                 cell = entry.setdefault("matrix", {}).setdefault(matrix.cell_key(n, f), {})
                 cell[which] = matrix.cell_result(n, f, result)
