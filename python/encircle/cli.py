@@ -488,9 +488,14 @@ def train_command(args: argparse.Namespace) -> list[Path]:
     out = args.out if args.out is not None else Path("runs") / args.experiment.stem
     atomic.check_output_folder(out, overwrite=args.overwrite)
     rounded = f"timesteps {exp.timesteps} rounded up to " if exp.budget != exp.timesteps else ""
+    stages = [
+        f"{b // (exp.ppo.n_steps * exp.slots_of(s))} whole rollouts of "
+        f"{exp.ppo.n_steps * exp.slots_of(s)}" + (f" at n = {s}" if len(exp.stages) > 1 else "")
+        for s, b in zip(exp.stages, exp.stage_budgets, strict=True)
+    ]
     print(
         f"training {len(exp.seeds)} seed(s) x {exp.budget} pursuer-decisions "
-        f"({rounded}{exp.budget // exp.rollout} whole rollouts of {exp.rollout}) into {out}"
+        f"({rounded}{', then '.join(stages)}) into {out}"
     )
     written = training.run_experiment(
         exp,

@@ -113,6 +113,11 @@ class ControllerTable:
     #: of each size in every rollout); empty: env.n_pursuers alone. The periodic evaluation
     #: stays at env.n_pursuers.
     sizes: list[int] = field(default_factory=list)
+    #: A curriculum over swarm sizes: stages trained one after another, each a list of sizes
+    #: as ``sizes`` takes (e.g. [[6], [6, 12], [6, 12, 20]]) and each for an equal share of
+    #: the budget; the policy, its observation statistics and the residual ramp carry over
+    #: from stage to stage. Empty: one stage (``sizes``). Not together with ``sizes``.
+    curriculum: list[list[int]] = field(default_factory=list)
     #: Normalise observations with running mean and variance (SB3 VecNormalize); the
     #: statistics are saved with the policy and applied when it is evaluated.
     obs_normalization: bool = False
@@ -135,6 +140,21 @@ class ControllerTable:
         ):
             raise ConfigError(
                 f"controller.sizes = {self.sizes!r} must be distinct swarm sizes >= 1"
+            )
+        for stage in self.curriculum:
+            if (
+                not stage
+                or any(type(n) is not int or n < 1 for n in stage)
+                or len(set(stage)) < len(stage)
+            ):
+                raise ConfigError(
+                    f"controller.curriculum = {self.curriculum!r} must be stages of distinct "
+                    "swarm sizes >= 1, e.g. [[6], [6, 12]]"
+                )
+        if self.curriculum and self.sizes:
+            raise ConfigError(
+                "give controller.sizes or controller.curriculum, not both (a curriculum's "
+                "stages are the sizes trained side by side, one stage after another)"
             )
         _at_least("controller.critic_warmup", self.critic_warmup, 0)
         _at_least("controller.residual_ramp", self.residual_ramp, 0)
@@ -305,34 +325,55 @@ class Experiment:
                 'ppo.encoder = "deepsets" reads each neighbour slot\'s mask as 0 or 1, which '
                 "controller.obs_normalization would rescale: set obs_normalization = false"
             )
-        rollout = self.rollout
-        if rollout % self.ppo.batch_size:
-            raise ConfigError(
-                f"ppo.batch_size = {self.ppo.batch_size} must divide the rollout of "
-                f"ppo.n_steps x slots = {self.ppo.n_steps} x {self.slots} = {rollout}"
-            )
+        for sizes in self.stages:
+            rollout = self.ppo.n_steps * self.slots_of(sizes)
+            if rollout % self.ppo.batch_size:
+                raise ConfigError(
+                    f"ppo.batch_size = {self.ppo.batch_size} must divide the rollout of "
+                    f"ppo.n_steps x slots = {self.ppo.n_steps} x {self.slots_of(sizes)} = "
+                    f"{rollout}"
+                    + (f" (curriculum stage {sizes})" if self.controller.curriculum else "")
+                )
         if self.budget > BUDGET_MAX:
             raise ConfigError(
-                f"timesteps = {self.timesteps} rounded up to whole rollouts of {rollout} must be "
-                f"at most {BUDGET_MAX} (TensorBoard counts steps in a signed 64-bit integer)"
+                f"timesteps = {self.timesteps} rounded up to whole rollouts of {self.rollout} "
+                f"must be at most {BUDGET_MAX} (TensorBoard counts steps in a signed 64-bit "
+                "integer)"
             )
+
+    @property
+    def stages(self) -> list[list[int]]:
+        """The sizes trained side by side in each stage (``[[]]``, env.n_pursuers alone,
+        without sizes or curriculum)."""
+        return [list(s) for s in self.controller.curriculum] or [list(self.controller.sizes)]
+
+    def slots_of(self, sizes: list[int]) -> int:
+        """PPO slots of a stage: environments times pursuers (summed over `sizes`)."""
+        return self.controller.num_envs * (sum(sizes) or self.env.resolved_scenario.n_pursuers)
 
     @property
     def slots(self) -> int:
-        """PPO slots: environments times pursuers (summed over ``controller.sizes``)."""
-        pursuers = sum(self.controller.sizes) or self.env.resolved_scenario.n_pursuers
-        return self.controller.num_envs * pursuers
+        """PPO slots of the first stage (of ``controller.sizes`` without a curriculum)."""
+        return self.slots_of(self.stages[0])
 
     @property
     def rollout(self) -> int:
-        """Samples per rollout (pursuer-decisions)."""
+        """Samples per rollout of the first stage (pursuer-decisions)."""
         return self.ppo.n_steps * self.slots
 
     @property
-    def budget(self) -> int:
-        """``timesteps`` rounded up to whole rollouts: what a run actually trains."""
+    def stage_budgets(self) -> list[int]:
+        """Pursuer-decisions of each stage: an equal share of ``timesteps``, rounded up to
+        whole rollouts of that stage."""
         # Whole numbers throughout: a float quotient overflows past 1e308.
-        return -(-self.timesteps // self.rollout) * self.rollout
+        share = -(-self.timesteps // len(self.stages))
+        rollouts = [self.ppo.n_steps * self.slots_of(s) for s in self.stages]
+        return [-(-share // r) * r for r in rollouts]
+
+    @property
+    def budget(self) -> int:
+        """``timesteps`` rounded up to whole rollouts of each stage: what a run trains."""
+        return sum(self.stage_budgets)
 
     def to_dict(self) -> dict[str, Any]:
         """The plain form that :meth:`from_dict` reads back (for sidecars and sweeps)."""

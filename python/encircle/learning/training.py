@@ -106,26 +106,11 @@ def build(
     TensorBoard logs when given.
     """
     import torch
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
-
-    from encircle.sb3 import EncircleVecEnv, MixedSizeVecEnv
 
     exp = experiment_of("training.build", experiment, keywords)
-    c, p = exp.controller, exp.ppo
-    if c.sizes:
-        base = MixedSizeVecEnv(c.num_envs, c.sizes, exp.env, threads=exp.env_threads)
-    else:
-        base = EncircleVecEnv(c.num_envs, exp.env, threads=exp.env_threads)
-    env: Any = EnvTimer(base)
-    env = VecMonitor(env)
-    if c.residual_ramp:
-        env = ResidualRamp(env, c.residual_ramp)
-    if c.obs_normalization:
-        env = VecNormalize(env, norm_obs=True, norm_reward=False, gamma=p.gamma)
-    env.seed(seed)
     model = ThreadedPPO(
         "MlpPolicy",
-        env,
+        stage_env(exp, exp.stages[0], seed),
         update_threads=exp.update_threads,
         **ppo_arguments(exp),
         tensorboard_log=str(Path(out) / "tensorboard") if out is not None else None,
@@ -133,7 +118,7 @@ def build(
         device="cpu",
         verbose=0,
     )
-    if c.mode == "residual":
+    if exp.controller.mode == "residual":
         with torch.no_grad():
             model.policy.action_net.weight.zero_()
             model.policy.action_net.bias.zero_()
@@ -145,6 +130,54 @@ def build(
         "rollout": exp.rollout,
     }
     return model, meta
+
+
+def stage_env(exp: Experiment, sizes: list[int], seed: int, previous: Any = None) -> Any:
+    """The wrapped VecEnv of one stage: `sizes` side by side (env.n_pursuers alone if empty)
+    behind the timer, the monitor, the residual ramp and the observation normalisation. With
+    the `previous` stage's env, the time spent in the env, the ramp's progress and the
+    normalisation's statistics carry over."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from encircle.sb3 import EncircleVecEnv, MixedSizeVecEnv
+
+    c = exp.controller
+    if sizes:
+        base = MixedSizeVecEnv(c.num_envs, sizes, exp.env, threads=exp.env_threads)
+    else:
+        base = EncircleVecEnv(c.num_envs, exp.env, threads=exp.env_threads)
+    env: Any = EnvTimer(base)
+    if previous is not None:
+        env.seconds = _wrapper(previous, EnvTimer).seconds
+    env = VecMonitor(env)
+    if c.residual_ramp:
+        env = ResidualRamp(env, c.residual_ramp)
+        if previous is not None:
+            env.decisions = _wrapper(previous, ResidualRamp).decisions
+    if c.obs_normalization:
+        env = VecNormalize(env, norm_obs=True, norm_reward=False, gamma=exp.ppo.gamma)
+        if previous is not None:
+            env.obs_rms = previous.obs_rms
+    env.seed(seed)
+    return env
+
+
+def next_stage(model: Any, exp: Experiment, sizes: list[int], seed: int) -> Any:
+    """`model` moved onto the env of the curriculum stage `sizes`, and the previous env
+    closed. SB3 binds a model to its number of environments, so the model is saved in memory
+    and loaded onto the new env as SB3's ``load(path, env)`` does for a different one: the
+    policy, the optimiser's state and the step count carry over, the rollout buffer is made
+    for the new size."""
+    import io
+
+    previous = model.get_env()
+    env = stage_env(exp, sizes, seed, previous)
+    buffer = io.BytesIO()
+    model.save(buffer)
+    buffer.seek(0)
+    moved = type(model).load(buffer, env=env, device=model.device)
+    previous.close()
+    return moved
 
 
 def ppo_arguments(experiment: Experiment) -> dict[str, Any]:
@@ -210,7 +243,15 @@ def train(
             callbacks.append(evaluator)
         if progress_bar:
             callbacks.append(_Progress(exp.budget, f"seed {seed}"))
-        model.learn(exp.budget, callback=CallbackList(callbacks), tb_log_name="ppo")
+        for stage, (sizes, steps) in enumerate(zip(exp.stages, exp.stage_budgets, strict=True)):
+            if stage:
+                model = next_stage(model, exp, sizes, seed + stage)
+            model.learn(
+                steps,
+                callback=CallbackList(callbacks),
+                tb_log_name="ppo",
+                reset_num_timesteps=stage == 0,
+            )
         timing = callbacks[0].seconds()
         path = _save(
             model,
@@ -350,9 +391,9 @@ class EnvTimer(VecEnvWrapper):
         return obs
 
 
-def _env_timer(model: Any) -> EnvTimer:
-    env = model.get_env()
-    while not isinstance(env, EnvTimer):
+def _wrapper(env: Any, kind: type) -> Any:
+    """The wrapper of type `kind` in the chain of VecEnv wrappers `env`."""
+    while not isinstance(env, kind):
         env = env.venv
     return env
 
@@ -367,6 +408,7 @@ class _Timing(BaseCallback):
         self.start = self.mark = 0.0
 
     def _on_training_start(self) -> None:
+        # Once per stage of a curriculum: the totals add up over the stages.
         self.start = self.mark = time.perf_counter()
 
     def _on_rollout_start(self) -> None:
@@ -382,13 +424,13 @@ class _Timing(BaseCallback):
     def _on_training_end(self) -> None:
         now = time.perf_counter()
         self.update += now - self.mark
-        self.total = now - self.start
+        self.total += now - self.start
 
     def _on_step(self) -> bool:
         return True
 
     def seconds(self) -> dict[str, float]:
-        env = _env_timer(self.model).seconds
+        env = _wrapper(self.model.get_env(), EnvTimer).seconds
         return {
             "total": self.total,
             "env": env,
@@ -456,7 +498,7 @@ class _Checkpoints(BaseCallback):
 
 class PeriodicEvaluation(BaseCallback):
     """Evaluates the current policy on the experiment's fixed evaluation episodes every
-    ``evaluation.interval`` pursuer-decisions and at the end, logs the domain metrics to SB3's
+    ``evaluation.interval`` pursuer-decisions and at the end (of each curriculum stage), logs the domain metrics to SB3's
     logger (TensorBoard ``eval/*``), keeps them in :attr:`history` and ``evaluations.json``,
     and saves the best policy (highest success rate) as ``best``."""
 
@@ -547,11 +589,13 @@ class _Progress(BaseCallback):
     def _on_training_start(self) -> None:
         from tqdm import tqdm
 
-        self.bar = tqdm(total=self.total, desc=self.desc, unit="dec", unit_scale=True)
+        if self.bar is None:  # one bar over every stage of a curriculum
+            self.bar = tqdm(total=self.total, desc=self.desc, unit="dec", unit_scale=True)
 
     def _on_step(self) -> bool:
         self.bar.update(self.training_env.num_envs)
         return True
 
     def _on_training_end(self) -> None:
-        self.bar.close()
+        if self.bar.n >= self.total:
+            self.bar.close()
