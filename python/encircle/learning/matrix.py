@@ -9,8 +9,9 @@ A sweep file asks for it in ``[heldout]``::
 
 A *cell* is one (test size, filter) pair. Each cell runs every trial's final policy (the
 ``best`` one is selected on validation episodes at the training size) and every baseline on
-the same held-out seeds as the rest of the sweep, on the base experiment's episodes with ``n_pursuers`` and ``safety_filter`` replaced
-(a policy keeps its own observation and control settings, as everywhere in evaluation). Trials
+the same held-out seeds as the rest of the sweep, on the base experiment's episodes with
+``n_pursuers`` and ``safety_filter`` replaced (a policy keeps its own observation and control
+settings, as everywhere in evaluation). Trials
 and baselines store each cell's result under ``matrix`` in their JSON (:func:`cell_result`
 keeps the report and the rates, not the episode records). :func:`summarize` gives, per
 (variant, policy, filter) and test size, the mean over training seeds of the collision rate at

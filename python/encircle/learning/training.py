@@ -498,9 +498,10 @@ class _Checkpoints(BaseCallback):
 
 class PeriodicEvaluation(BaseCallback):
     """Evaluates the current policy on the experiment's fixed evaluation episodes every
-    ``evaluation.interval`` pursuer-decisions and at the end (of each curriculum stage), logs the domain metrics to SB3's
-    logger (TensorBoard ``eval/*``), keeps them in :attr:`history` and ``evaluations.json``,
-    and saves the best policy (highest success rate) as ``best``."""
+    ``evaluation.interval`` pursuer-decisions and at the end (of each curriculum stage), logs
+    the domain metrics to SB3's logger (TensorBoard ``eval/*``), keeps them in
+    :attr:`history` and ``evaluations.json``, and saves the best policy (highest success
+    rate) as ``best``."""
 
     def __init__(self, exp: Experiment, out: Path, meta: dict[str, Any]) -> None:
         super().__init__()
