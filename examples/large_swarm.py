@@ -7,8 +7,10 @@ timed per step, with the engine's grid neighbour search.
 Scaling rule (``scaled_scenario``): the desired radius grows with n so that the spacing on the
 circle stays that of 20 pursuers on r_d = 100 m (2 pi r_d / n = 31.4 m), r_d = 5 n [m]; the
 pursuers start in the annulus [r_d + 100, r_d + 600] m (the random-annulus scenario's
-[200, 700] m at r_d = 100). The law's other parameters, the episode (120 s) and the collision
-radius (5 m) are the defaults. Each size runs with the safety filter off and with
+[200, 700] m at r_d = 100). Episodes last ``--max-time`` (300 s: a longer circle takes longer
+to fill than the 120 s of the small swarms). The law's other parameters and the collision
+radius (5 m) are the defaults; a policy keeps the parameters of the law it was trained over,
+its r_d replaced. Each size runs with the safety filter off and with
 ``--filter`` on, on the held-out seeds ``--seed``.. (one engine thread). Per cell it records
 the evaluation report (``encircle.learning.evaluation.report``), the wall time per physics step
 of one episode (simulation and policy together, one thread) and the process's peak resident
@@ -27,11 +29,9 @@ from typing import Any
 from tqdm import tqdm
 
 import encircle
-from encircle import atomic
+from encircle import EnvConfig, atomic
 from encircle.learning.evaluation import load_controller, report, run_episodes
 
-#: The episode [s] (the EnvConfig default).
-MAX_TIME = 120.0
 #: Spacing on the circle kept as n grows [m]: 20 pursuers on r_d = 100 m.
 SPACING_PURSUERS, SPACING_RADIUS = 20, 100.0
 
@@ -47,10 +47,14 @@ def scaled_scenario(n: int) -> encircle.Scenario:
     return encircle.Scenario.from_toml(text)
 
 
-def cell(spec: str, n: int, kind: str, episodes: int, first: int, bar: tqdm) -> dict[str, Any]:
+def cell(args: argparse.Namespace, n: int, kind: str, episodes: int, bar: tqdm) -> dict[str, Any]:
+    spec, first = args.controller, args.seed
     controller = load_controller(spec)
     scenario = scaled_scenario(n)
-    changes: dict[str, Any] = {"scenario": scenario, "params": scenario.params}
+    # A policy keeps the law it was trained over (its params), on the scaled circle.
+    trained = EnvConfig.from_dict(controller.env_config or {}).params
+    params = (trained or scenario.params).replace(radius=scenario.params.radius)
+    changes: dict[str, Any] = {"scenario": scenario, "params": params, "max_time": args.max_time}
     if kind != "none":
         changes["safety_filter"] = kind
     start = time.perf_counter()
@@ -63,7 +67,7 @@ def cell(spec: str, n: int, kind: str, episodes: int, first: int, bar: tqdm) -> 
         **changes,
     )
     seconds = time.perf_counter() - start
-    physics_steps = episodes * round(MAX_TIME / scenario.dt)
+    physics_steps = episodes * round(args.max_time / scenario.dt)
     return report(
         records,
         spec=spec,
@@ -101,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", nargs="+", type=int, default=[20, 4], help="per size")
     parser.add_argument("--filter", default="priority", help="the safety filter to compare")
     parser.add_argument("--seed", type=int, default=10000, help="first held-out seed")
+    parser.add_argument("--max-time", type=float, default=300.0, help="episode length [s]")
     parser.add_argument("--out", type=Path, help="JSON file for the reports")
     args = parser.parse_args(argv)
     if len(args.episodes) != len(args.sizes):
@@ -110,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     with tqdm(total=total, unit="episode") as bar:
         for n, episodes in zip(args.sizes, args.episodes, strict=True):
             for kind in ("none", args.filter):
-                reports.append(cell(args.controller, n, kind, episodes, args.seed, bar))
+                reports.append(cell(args, n, kind, episodes, bar))
     if args.out is not None:
         atomic.write_text(args.out, json.dumps(reports, indent=1) + "\n")
     print(markdown(reports))
