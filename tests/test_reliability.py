@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import signal
 import struct
 import threading
@@ -30,11 +31,6 @@ from encircle import (
     UnknownOptionError,
 )
 from encircle.cli import main as cli
-
-#: Findings whose fix belongs in the binding or the core and has not landed yet (issue 24 stays
-#: open for them): strict, so that a test fails as soon as its finding is fixed and the mark
-#: must go.
-OPEN = pytest.mark.xfail(strict=True, reason="issue 24: open, the fix is in the binding/core")
 
 
 def snapshot_after(steps: int = 5) -> dict[str, Any]:
@@ -83,13 +79,52 @@ def resealed(engine: bytes, offset: int, value: bytes) -> bytes:
     return magic + version + varint(zlib.crc32(body)) + bytes(body)
 
 
-@OPEN
-@pytest.mark.parametrize("offset", [1042, 1191])
-def test_d1_resealed_snapshot_with_nan_does_not_load(offset: int):
-    state = snapshot_after()
-    engine = resealed(state["engine"], offset, struct.pack("<d", math.nan))
-    with pytest.raises(SnapshotError):
+def offset_of(state: dict[str, Any], value: bytes) -> int:
+    """Where ``value`` first occurs in the snapshot's bytes."""
+    at = state["engine"].find(value)
+    assert at > 0
+    return at
+
+
+@pytest.mark.parametrize("field", ["outputs.obs[1]", "worlds[0].law_accel[0]"])
+def test_d1_resealed_snapshot_with_nan_does_not_load(field: str):
+    env = BatchEnv(1)
+    env.reset(seed=3)
+    for _ in range(5):
+        env.step(None)
+    state = env.state_dict()
+    if field.startswith("outputs"):
+        # Two float32 entries: obs[0] unchanged, obs[1] NaN.
+        obs = env._core.obs[0, 0, :2]
+        offset, nan = offset_of(state, obs.tobytes()), obs[:1].tobytes() + b"\0\0\xc0\x7f"
+    else:
+        law = struct.pack("<d", env._core.law_accel[0, 0])
+        offset, nan = offset_of(state, law), struct.pack("<d", math.nan)
+    engine = resealed(state["engine"], offset, nan)
+    with pytest.raises(SnapshotError, match=re.escape(f"`{field} = NaN`")):
         BatchEnv(1).load_state_dict({**state, "engine": engine})
+
+
+def test_d1_no_resealed_nan_reaches_the_outputs():
+    """A NaN written at every byte of the body and resealed: either refused, or (where its
+    bytes fall across fields or on integers) loaded as finite state whose next step is
+    finite."""
+    state = snapshot_after()
+    engine, nan = state["engine"], struct.pack("<d", math.nan)
+    body = 10  # the header: magic, version, a CRC-32 of at least one byte
+    loaded = 0
+    for offset in range(body, len(engine) - 7):
+        env = BatchEnv(1)
+        try:
+            env.load_state_dict({**state, "engine": resealed(engine, offset, nan)})
+        except SnapshotError:
+            continue
+        loaded += 1
+        obs, rewards, *_ = env.step(None)
+        assert np.isfinite(obs).all() and np.isfinite(rewards).all(), offset
+        summary = env.summary(0)
+        assert not any(isinstance(v, float) and math.isnan(v) for v in summary.values()), offset
+    assert 0 < loaded < len(engine) - body
 
 
 def test_resealing_keeps_a_snapshot_loadable():
@@ -112,35 +147,53 @@ def test_d2_no_single_bit_flip_loads():
 
 
 # D3: the work per call is bounded up front, with an error that states the bound.
-@OPEN
 def test_d3_physics_steps_per_decision_are_bounded():
-    with pytest.raises(ResourceError, match="physics steps"):
+    with pytest.raises(ResourceError, match="physics steps") as err:
         BatchEnv(1, dt=1e-9, decision_dt=1e9, max_time=1e9)
+    assert "bound of 1000000 physics steps per decision" in str(err.value)
+    # The largest decisions of the committed studies are far within it.
+    assert BatchEnv(1, decision_dt=40.0)._core.substeps == 4000
 
 
-@OPEN
 def test_d3_pursuers_per_env_are_bounded():
-    with pytest.raises(ResourceError, match="n_pursuers"):
+    with pytest.raises(ResourceError, match="n_pursuers") as err:
         BatchEnv(1, n_pursuers=10**6)
+    assert "bound of 32768 pursuers" in str(err.value)
+    assert BatchEnv(1, n_pursuers=32768)._core.n_pursuers == 32768
 
 
-# Not run while open: unfixed, the step runs to its end (seconds at n = 20,000) before the
-# interrupt is seen.
-@pytest.mark.xfail(run=False, reason="issue 24: open, the fix is in the binding/core")
-def test_d3_step_answers_ctrl_c_within_a_second():
-    env = BatchEnv(1, n_pursuers=20_000, decision_dt=5.0)
-    env.reset(seed=0)
+def seconds_to_interrupt(call: Callable[[], object]) -> float:
+    """Seconds that ``call()`` takes to raise KeyboardInterrupt when SIGINT comes 0.5 s in."""
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    timer = threading.Timer(0.5, lambda: signal.raise_signal(signal.SIGINT))
+    start = time.monotonic()
     try:
-        timer = threading.Timer(0.5, lambda: signal.raise_signal(signal.SIGINT))
-        start = time.monotonic()
         timer.start()
         with pytest.raises(KeyboardInterrupt):
-            env.step(None)
-        assert time.monotonic() - start < 2.5
+            call()
+        return time.monotonic() - start
     finally:
         timer.cancel()
         signal.signal(signal.SIGINT, previous)
+
+
+def test_d3_step_answers_ctrl_c_within_a_second():
+    # A dense swarm of 20,000: one decision of 500 physics steps takes about 90 s.
+    env = BatchEnv(1, n_pursuers=20_000, decision_dt=5.0)
+    env.reset(seed=0)
+    assert seconds_to_interrupt(lambda: env.step(None)) < 2.0
+    # The interrupted decision is not stepped on from the middle, nor saved.
+    with pytest.raises(ConfigError, match="interrupted step"):
+        env.step(None)
+    with pytest.raises(ConfigError, match="interrupted step"):
+        env.state_dict()
+    env.reset(seed=0)
+
+
+def test_d3_reset_answers_ctrl_c_between_environments():
+    # 12 resets of about 0.3 s each.
+    env = BatchEnv(12, n_pursuers=20_000)
+    assert seconds_to_interrupt(lambda: env.reset(seed=0)) < 2.0
 
 
 # D4: pyo3's argument conversions escape untyped.
@@ -172,6 +225,14 @@ D4_CALLS: list[tuple[str, Callable[[], object]]] = [
     ("from_snapshot(None)", lambda: encircle._native.EnvBatch.from_snapshot(None)),  # type: ignore[arg-type]
     ("from_toml(5)", lambda: encircle.EnvConfig.from_toml(5)),  # type: ignore[arg-type]
     ("from_dict({1: 2})", lambda: encircle.EnvConfig.from_dict({1: 2})),  # type: ignore[dict-item]
+    ("from_dict(5)", lambda: encircle.EnvConfig.from_dict(5)),  # type: ignore[arg-type]
+    ("EnvBatch(1, config=5)", lambda: encircle._native.EnvBatch(1, config=5)),  # type: ignore[arg-type]
+    ("BatchEnv(1, config=5)", lambda: BatchEnv(1, config=5)),  # type: ignore[arg-type]
+    ("with_params(5)", lambda: encircle.Scenario("paper-six").with_params(5)),  # type: ignore[arg-type]
+    (
+        "simulate(params=None)",
+        lambda: encircle.simulate(np.zeros((2, 3)), None, steps=1),  # type: ignore[arg-type]
+    ),
     ('GuidanceParams(k="10")', lambda: encircle.GuidanceParams(k="10")),  # type: ignore[arg-type]
     ("reset_env(0, seed=-1)", lambda: BatchEnv(1).reset_env(0, seed=-1)),
     ("target(1.5)", lambda: encircle._native.EnvBatch(1).target(1.5)),  # type: ignore[arg-type]
@@ -200,6 +261,8 @@ def test_d4_bad_arguments_are_typed(call: Callable[[], object]):
 def test_d4_guidance_params_replace_unknown_keyword():
     with pytest.raises(UnknownKeywordError, match="bogus"):
         encircle.GuidanceParams().replace(bogus=1)
+    with pytest.raises(UnknownKeywordError, match="'bogus'; the keywords are: speed"):
+        encircle.GuidanceParams(bogus=1)  # type: ignore[call-arg]
 
 
 def test_d4_vec_env_negative_size():
@@ -578,6 +641,31 @@ def test_d13_a_failed_swap_restores_the_old_folder(tmp_path: Path, monkeypatch: 
         (staging / "new.txt").write_text("new")
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
     assert (out / "old.txt").read_text() == "old"
+
+
+# D14: Scenario.run's memory estimate covers the arrays it returns (it was 17% low).
+@pytest.mark.parametrize(
+    "keywords",
+    [{}, {"sensing_range_std": 1.0, "sensing_delay": 2}],
+    ids=["exact", "perturbed-sensing"],
+)
+def test_d14_run_estimate_covers_the_result(keywords: dict[str, Any]):
+    scenario = encircle.Scenario("random-annulus").with_n_pursuers(50)
+    traj = scenario.run(duration=2.0, **keywords)
+    held = sum(v.nbytes for v in vars_of(traj).values() if isinstance(v, np.ndarray))
+    previous = encircle.memory_limit()
+    try:
+        # The estimate is at least what the result holds: a limit one byte below is refused.
+        encircle.set_memory_limit(held - 1)
+        with pytest.raises(ResourceError, match="trajectory"):
+            scenario.run(duration=2.0, **keywords)
+    finally:
+        encircle.set_memory_limit(previous)
+
+
+def vars_of(traj: encircle.Trajectory) -> dict[str, Any]:
+    """Every public attribute of a trajectory."""
+    return {name: getattr(traj, name) for name in dir(traj) if not name.startswith("_")}
 
 
 # Limits stated in the issue: GuidanceParams pickles (a fix already in; kept as a test).

@@ -235,6 +235,10 @@ pub struct World {
     lagged: Vec<f64>,
     /// What each pursuer perceives; `None` when sensing is exact.
     perception: Option<Perception>,
+    /// Pursuers the schedule had brought in when the current decision began (those after
+    /// joined during it).
+    #[serde(skip)]
+    entered_before: usize,
 }
 
 /// Per-step settings shared by all environments, copied out of the config once per call.
@@ -324,6 +328,7 @@ impl World {
             lagged: vec![0.0; n],
             perception: (!sensing.is_exact())
                 .then(|| Perception::new(n, sensing, sensing_rng(0, stream))),
+            entered_before: 0,
         }
     }
 
@@ -365,18 +370,6 @@ impl World {
             )));
         }
         self.schedule.check(schedule, n)?;
-        let (t, m) = (self.target, self.motion);
-        let finite = [t.x, t.y, t.vx, t.vy, m.origin_x, m.origin_y, m.heading]
-            .iter()
-            .chain(&self.x)
-            .chain(&self.y)
-            .chain(&self.heading)
-            .all(|v| v.is_finite());
-        if !finite {
-            return Err(EncircleError::snapshot(
-                "corrupt: a world's positions or headings are not finite",
-            ));
-        }
         if self.obstacles.len() > MAX_OBSTACLES {
             return Err(EncircleError::snapshot(format!(
                 "corrupt: {} obstacles, at most {MAX_OBSTACLES}",
@@ -436,11 +429,26 @@ impl World {
         self.evaluate(stepper.law, stepper.set);
     }
 
-    /// One decision: `substeps` physics steps holding `actions`, then the law evaluated at the
-    /// new state (so the observation and the next step share the sensing).
-    pub(crate) fn decide(&mut self, stepper: &Stepper<'_>, actions: &[f64], substeps: usize) {
-        self.advance(stepper.law, stepper.set, actions, substeps);
-        self.evaluate(stepper.law, stepper.set);
+    /// Physics steps `steps` of a decision of `substeps` holding `actions`; after the last,
+    /// the law evaluated at the new state (so the observation and the next step share the
+    /// sensing). A decision taken in several parts is the same as in one.
+    pub(crate) fn decide(
+        &mut self,
+        stepper: &Stepper<'_>,
+        actions: &[f64],
+        steps: std::ops::Range<usize>,
+        substeps: usize,
+    ) {
+        if steps.start == 0 {
+            self.entered_before = self.schedule.entered();
+            self.begin_advance();
+        }
+        for _ in steps.clone() {
+            self.physics_step(stepper.law, stepper.set, actions);
+        }
+        if steps.end == substeps {
+            self.evaluate(stepper.law, stepper.set);
+        }
     }
 
     /// Marks pursuer `i` as out of the simulation (it stops moving and is nobody's neighbour).
@@ -515,11 +523,16 @@ impl World {
         actions: &[f64],
         substeps: usize,
     ) {
-        self.step_min_distance.fill(f64::INFINITY);
-        self.step_obstacle_hit.fill(false);
+        self.begin_advance();
         for _ in 0..substeps {
             self.physics_step(law, set, actions);
         }
+    }
+
+    /// Clears what a call's physics steps accumulate.
+    fn begin_advance(&mut self) {
+        self.step_min_distance.fill(f64::INFINITY);
+        self.step_obstacle_hit.fill(false);
     }
 
     /// Steps 1 and 2: geometry and nearest colliding pursuers at the current positions, with
@@ -998,6 +1011,10 @@ impl World {
     /// Running metrics of each pursuer.
     pub fn metrics(&self) -> &[AgentMetrics] {
         &self.metrics
+    }
+    /// Pursuers the schedule had brought in when the last decision began.
+    pub fn entered_before_decision(&self) -> usize {
+        self.entered_before
     }
     /// The episode's obstacles.
     pub fn obstacles(&self) -> &[Obstacle] {

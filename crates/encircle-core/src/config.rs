@@ -491,6 +491,7 @@ impl EnvConfig {
             ));
         }
         let (substeps, max_steps) = self.step_counts(scenario.dt)?;
+        crate::limits::check_decision(substeps, self.decision_dt, scenario.dt, n)?;
         let sensing_range = scenario.params.sensing_range;
         let reward = self.reward_weights(sensing_range)?;
         let filter = self.filter_of(sensing_range)?;

@@ -54,6 +54,7 @@ use crate::guidance::GuidanceParams;
 use crate::metrics::EpisodeSummary;
 use crate::neighbours::SearchMethod;
 use crate::reward::{DecisionOutcome, RewardWeights};
+use crate::trajectory::CHUNK_PURSUER_STEPS;
 
 pub mod snapshot;
 pub use snapshot::{SnapshotSetup, SNAPSHOT_VERSION};
@@ -371,15 +372,21 @@ impl Slot<'_> {
         self.law_accel.copy_from_slice(self.world.law_accel());
     }
 
-    /// One decision of this environment: physics, rewards, episode ends, observations, and
-    /// with same-step autoreset the next episode's start.
-    fn decide(mut self, pass: &Pass<'_>) {
-        for (before, m) in self.effort_before.iter_mut().zip(self.world.metrics()) {
-            *before = m.effort_l2;
+    /// Physics steps `steps` of one decision of this environment; after the last, rewards,
+    /// episode ends, observations, and with same-step autoreset the next episode's start.
+    fn decide(mut self, pass: &Pass<'_>, steps: std::ops::Range<usize>) {
+        if steps.start == 0 {
+            for (before, m) in self.effort_before.iter_mut().zip(self.world.metrics()) {
+                *before = m.effort_l2;
+            }
         }
-        let entered = self.world.schedule().entered();
+        let last = steps.end == pass.substeps;
         self.world
-            .decide(&pass.stepper, self.actions, pass.substeps);
+            .decide(&pass.stepper, self.actions, steps, pass.substeps);
+        if !last {
+            return;
+        }
+        let entered = self.world.entered_before_decision();
         *self.reset_done = false;
         *self.elapsed += 1;
         self.finish(pass, entered);
@@ -464,6 +471,9 @@ pub struct EnvBatch {
     elapsed: Vec<u32>,
     actions: Vec<f64>,
     effort_before: Vec<f64>,
+    /// (E,) whether an interrupted [`EnvBatch::step_with`] left the environment in the middle
+    /// of a decision (cleared by its reset).
+    unfinished: Vec<bool>,
 }
 
 impl EnvBatch {
@@ -503,6 +513,7 @@ impl EnvBatch {
             elapsed: vec![0; num_envs],
             actions: vec![0.0; cells],
             effort_before: vec![0.0; cells],
+            unfinished: vec![false; num_envs],
         })
     }
 
@@ -596,6 +607,7 @@ impl EnvBatch {
         if let Some((seed, stream)) = seed {
             self.sim.seed_env(e, seed, stream)?;
         }
+        self.unfinished[e] = false;
         let (n, d) = (self.num_pursuers(), self.obs_dim());
         let (agents, rows) = (e * n..(e + 1) * n, e * n * d..(e + 1) * n * d);
         out.rewards[agents.clone()].fill(0.0);
@@ -645,8 +657,52 @@ impl EnvBatch {
     /// restarted in one pass, on several threads when the call's work is worth it
     /// ([`crate::batch::run_in_parallel`]); the results do not depend on it.
     pub fn step(&mut self, actions: Option<&[f64]>, out: &mut Outputs<'_>) -> Result<()> {
+        self.step_with(actions, out, &mut |_| Ok(()))
+    }
+
+    /// [`EnvBatch::step`], calling `between_chunks(physics_steps_done)` after every chunk of
+    /// physics steps of about [`CHUNK_PURSUER_STEPS`] pursuer-steps over the batch (a decision
+    /// within one chunk makes no call); an error from it ends the call with that error, and
+    /// leaves every environment in the middle of the decision, refusing to step or snapshot
+    /// until it is reset. The results do not depend on the chunks.
+    pub fn step_with(
+        &mut self,
+        actions: Option<&[f64]>,
+        out: &mut Outputs<'_>,
+        between_chunks: &mut dyn FnMut(usize) -> Result<()>,
+    ) -> Result<()> {
+        self.check_finished()?;
         self.check_outputs(out)?;
-        let (envs, n, d) = (self.num_envs(), self.num_pursuers(), self.obs_dim());
+        self.take_actions(actions)?;
+        let substeps = self.resolved.substeps;
+        let cells = (self.num_envs() * self.num_pursuers()).max(1);
+        let chunk = (CHUNK_PURSUER_STEPS / cells).max(1);
+        let mut done = 0;
+        while done < substeps {
+            if done > 0 {
+                if let Err(err) = between_chunks(done) {
+                    self.unfinished.fill(true);
+                    return Err(err);
+                }
+            }
+            let end = substeps.min(done + chunk);
+            self.decide(done..end, out);
+            done = end;
+        }
+        Ok(())
+    }
+
+    /// Errors if an interrupted step left an environment in the middle of a decision.
+    pub(crate) fn check_finished(&self) -> Result<()> {
+        match self.unfinished.iter().position(|&u| u) {
+            Some(env) => Err(EncircleError::Unfinished { env }),
+            None => Ok(()),
+        }
+    }
+
+    /// Checks `actions` and copies those that are used into the batch's action buffer.
+    fn take_actions(&mut self, actions: Option<&[f64]>) -> Result<()> {
+        let (envs, n) = (self.num_envs(), self.num_pursuers());
         match actions {
             Some(a) => {
                 require_len("actions", a.len(), envs * n, &format!("({envs}, {n})"))?;
@@ -658,6 +714,13 @@ impl EnvBatch {
             }
             None => self.actions.fill(0.0),
         }
+        Ok(())
+    }
+
+    /// Physics steps `steps` of the decision in every environment, and after the last the
+    /// rest of the decision: one pass over the environments.
+    fn decide(&mut self, steps: std::ops::Range<usize>, out: &mut Outputs<'_>) {
+        let (n, d) = (self.num_pursuers(), self.obs_dim());
         let parallel = self.sim.parallel(self.resolved.substeps);
         let (worlds, stepper, pool) = self.sim.split_mut();
         let pass = Pass::new(&self.config, &self.resolved, self.options, stepper);
@@ -679,7 +742,7 @@ impl EnvBatch {
                     n,
                     d
                 )
-                .for_each(|slot| slot.decide(&pass));
+                .for_each(|slot| slot.decide(&pass, steps.clone()));
             }),
             None => slots!(
                 iter_mut,
@@ -694,9 +757,8 @@ impl EnvBatch {
                 n,
                 d
             )
-            .for_each(|slot| slot.decide(&pass)),
+            .for_each(|slot| slot.decide(&pass, steps.clone())),
         }
-        Ok(())
     }
 
     /// A summary of environment `e`'s current episode (see [`EpisodeSummary`]); an error

@@ -89,6 +89,29 @@ pub enum EncircleError {
         /// How to change the limit, starting with "; " (empty for fixed limits).
         hint: String,
     },
+    /// A request would take more work in one call than its bound allows; see
+    /// [`crate::limits`]. Nothing was run.
+    #[error("{what} is {amount}, more than the bound of {bound}{hint}")]
+    TooMuchWork {
+        /// What was asked for, e.g. "`decision_dt` / `dt`".
+        what: String,
+        /// How much work it is, with its unit.
+        amount: String,
+        /// The bound, with its unit.
+        bound: String,
+        /// Why the bound is there and how to stay within it or raise it, starting with "; ".
+        hint: String,
+    },
+    /// A batch whose last step was interrupted in the middle of a decision was stepped or
+    /// snapshotted before being reset.
+    #[error(
+        "environment {env} was left in the middle of a decision by an interrupted step (Ctrl-C): \
+         reset it before stepping it or taking a snapshot"
+    )]
+    Unfinished {
+        /// The first such environment.
+        env: usize,
+    },
     /// A long call was stopped between two chunks of steps by its caller (Ctrl-C in Python).
     #[error("interrupted after {done} steps")]
     Interrupted {

@@ -11,11 +11,16 @@
 //! - **Scenario files** are at most [`MAX_SCENARIO_FILE_BYTES`] (1 MiB); parsing TOML holds
 //!   tens of times the file in memory.
 //! - **Threads**: at most [`MAX_THREADS`] (1024) worker threads per batch.
+//! - **Work per call** of the RL layer ([`crate::env::EnvBatch`]): at most [`MAX_SUBSTEPS`]
+//!   physics steps per decision and [`MAX_PURSUERS`] pursuers per environment, so that every
+//!   `step` and `reset` ends in bounded time and answers an interrupt (Ctrl-C, checked
+//!   between chunks of physics steps) within about a second. Fixed bounds, stated in the
+//!   error with how to stay within them; a build with larger values raises them.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::OnceLock;
 
-use crate::error::{EncircleError, Result};
+use crate::error::{number, EncircleError, Result};
 
 /// The memory limit when neither `ENCIRCLE_MAX_BYTES` nor [`set_memory_limit`] says otherwise:
 /// 8 GiB.
@@ -30,6 +35,17 @@ pub const MAX_SCENARIO_FILE_BYTES: u64 = 1 << 20;
 /// Most worker threads of one batch.
 pub const MAX_THREADS: usize = 1024;
 
+/// Most physics steps in one decision (`decision_dt` / `dt`): a million steps of a small
+/// swarm take about a second, and every decision of the committed studies takes at most a
+/// few thousand.
+pub const MAX_SUBSTEPS: usize = 1_000_000;
+
+/// Most pursuers in one environment of the RL layer. The neighbour search of a dense swarm
+/// (every pursuer within sensing range of the others) costs up to n^2 pair checks per
+/// physics step, the unit of work between two interrupt checks: at 32768 pursuers about half
+/// a second on one core, and a reset a little more. The committed studies use at most 1000.
+pub const MAX_PURSUERS: usize = 1 << 15;
+
 /// Upper bound of the memory one pursuer slot of a batch takes [bytes]: the engine's per-
 /// pursuer buffers, the RL layer's outputs with the largest observation, and the Python
 /// binding's copies of them (the test `batch_estimate_covers_the_buffers` keeps it honest).
@@ -38,12 +54,13 @@ pub const BATCH_BYTES_PER_PURSUER: usize = 2048;
 /// Upper bound of the fixed memory of one environment of a batch [bytes].
 pub const BATCH_BYTES_PER_ENV: usize = 1024;
 
-/// Bytes of one recorded sample per pursuer: x, y, heading, e_i, theta_iT, and of one step
-/// a, S_i and the nearest colliding pursuer, 8 bytes each.
-pub const TRAJECTORY_BYTES_PER_PURSUER_STEP: usize = 8 * 8;
+/// Bytes of one recorded sample per pursuer: x, y, heading, e_i, theta_iT, sigma_i, and of
+/// one step a, S_i and the nearest colliding pursuer, 8 bytes each, and the active flag.
+pub const TRAJECTORY_BYTES_PER_PURSUER_STEP: usize = 9 * 8 + 1;
 
-/// Bytes of one recorded sample shared by all pursuers: the smallest distance and the time.
-pub const TRAJECTORY_BYTES_PER_STEP: usize = 2 * 8;
+/// Bytes of one recorded sample shared by all pursuers: the target's x and y, the smallest
+/// distance, and the time that the binding adds, 8 bytes each.
+pub const TRAJECTORY_BYTES_PER_STEP: usize = 4 * 8;
 
 /// 0: no override, use the environment variable or the default.
 static OVERRIDE: AtomicU64 = AtomicU64::new(0);
@@ -114,14 +131,18 @@ pub fn check_memory(what: &str, bytes: Option<u128>) -> Result<()> {
     }
 }
 
-/// `Ok` if a recorded run of `steps` steps of `n` pursuers fits in the memory limit.
-pub fn check_trajectory(steps: usize, n: usize) -> Result<()> {
-    // Both factors are below 2^72 in u128: the product cannot overflow, checked all the same.
+/// `Ok` if a recorded run of `steps` steps of `n` pursuers fits in the memory limit, with the
+/// simulator that records it (one environment, and `sensing_bytes` of perceived state).
+pub fn check_trajectory(steps: usize, n: usize, sensing_bytes: u128) -> Result<()> {
+    // Every factor is below 2^72 in u128: nothing can overflow, checked all the same.
     let per_sample =
         n as u128 * TRAJECTORY_BYTES_PER_PURSUER_STEP as u128 + TRAJECTORY_BYTES_PER_STEP as u128;
+    let simulator = n as u128 * BATCH_BYTES_PER_PURSUER as u128 + BATCH_BYTES_PER_ENV as u128;
     check_memory(
         &format!("a trajectory of {steps} steps x {n} pursuers"),
-        (steps as u128 + 1).checked_mul(per_sample),
+        (steps as u128 + 1)
+            .checked_mul(per_sample)
+            .and_then(|b| b.checked_add(simulator)?.checked_add(sensing_bytes)),
     )
 }
 
@@ -151,6 +172,39 @@ pub fn check_batch(num_envs: usize, n: usize, threads: usize) -> Result<()> {
     Ok(())
 }
 
+/// `Ok` if a decision of `substeps` physics steps (`decision_dt` [s] over `dt` [s]) of `n`
+/// pursuers is within the work bounds of one call.
+pub fn check_decision(substeps: usize, decision_dt: f64, dt: f64, n: usize) -> Result<()> {
+    if substeps > MAX_SUBSTEPS {
+        return Err(EncircleError::TooMuchWork {
+            what: format!(
+                "a decision of `decision_dt` = {} s at `dt` = {} s",
+                number(decision_dt),
+                number(dt)
+            ),
+            amount: format!("{substeps} physics steps"),
+            bound: format!("{MAX_SUBSTEPS} physics steps per decision"),
+            hint: "; the bound keeps every step() call finite: use a larger `dt` or a shorter \
+                   `decision_dt` (it is encircle_core::limits::MAX_SUBSTEPS, which a build can \
+                   raise)"
+                .into(),
+        });
+    }
+    if n > MAX_PURSUERS {
+        return Err(EncircleError::TooMuchWork {
+            what: "`n_pursuers`".into(),
+            amount: format!("{n} pursuers per environment"),
+            bound: format!("{MAX_PURSUERS} pursuers"),
+            hint: "; the neighbour search of a dense swarm costs up to n^2 pair checks per \
+                   physics step, and the bound keeps one under a second so that a step answers \
+                   Ctrl-C: use fewer pursuers per environment (it is \
+                   encircle_core::limits::MAX_PURSUERS, which a build can raise)"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -162,15 +216,15 @@ mod tests {
     #[test]
     fn requests_are_checked_with_overflow_caught() {
         // The default limit; no test in this crate sets another.
-        assert!(check_trajectory(1000, 6).is_ok());
-        let err = check_trajectory(1_000_000_000, 6).unwrap_err();
+        assert!(check_trajectory(1000, 6, 0).is_ok());
+        let err = check_trajectory(1_000_000_000, 6, 0).unwrap_err();
         let text = err.to_string();
         assert!(matches!(err, EncircleError::TooLarge { .. }));
         assert!(
-            text.contains("1000000000 steps x 6 pursuers") && text.contains("400000000400 bytes"),
+            text.contains("1000000000 steps x 6 pursuers") && text.contains("470000013782 bytes"),
             "{text}"
         );
-        assert!(check_trajectory(usize::MAX, usize::MAX).is_err());
+        assert!(check_trajectory(usize::MAX, usize::MAX, 0).is_err());
         let err = check_memory("everything", None).unwrap_err().to_string();
         assert!(err.contains("more than 2^128 bytes"), "{err}");
         assert!(matches!(
@@ -183,6 +237,23 @@ mod tests {
             err.contains("`threads` = 1025") && err.contains("at most 1024"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn work_per_call_is_bounded() {
+        assert!(check_decision(MAX_SUBSTEPS, 1e4, 1e-2, MAX_PURSUERS).is_ok());
+        let err = check_decision(1 << 60, 1e9, 1e-9, 6)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("`decision_dt` = 1000000000 s at `dt` = 1e-9 s")
+                && err.contains("1152921504606846976 physics steps")
+                && err.contains("bound of 1000000"),
+            "{err}"
+        );
+        let err = check_decision(25, 0.25, 0.01, MAX_PURSUERS + 1).unwrap_err();
+        assert!(matches!(err, EncircleError::TooMuchWork { .. }));
+        assert!(err.to_string().contains("32769 pursuers"), "{err}");
     }
 
     #[test]

@@ -173,7 +173,12 @@ fn check_run(
     bodies: usize,
 ) -> Result<()> {
     // An obstacle's samples take less room than a pursuer's.
-    limits::check_trajectory(options.steps, bodies)?;
+    let sensing = if options.sensing.is_exact() {
+        Some(0)
+    } else {
+        options.sensing.bytes_per_world(bodies)
+    };
+    limits::check_trajectory(options.steps, bodies, sensing.unwrap_or(u128::MAX))?;
     for (k, s) in initial.iter().enumerate() {
         require_coordinates(&format!("states[{k}]"), &[s.x, s.y])?;
     }

@@ -21,7 +21,7 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyList, PyType};
 use pythonize::{depythonize, pythonize, Depythonizer};
 
-use crate::convert::{arg, repr_of};
+use crate::convert::{arg, invalid, repr_of};
 use crate::error::{PyEncircleError, PyEncircleResult};
 use crate::params::PyGuidanceParams;
 use crate::scenario::PyScenario;
@@ -33,6 +33,16 @@ use crate::scenario::PyScenario;
 #[pyclass(name = "EnvConfig", module = "encircle._native", frozen, eq)]
 #[derive(Clone, PartialEq)]
 pub struct PyEnvConfig(pub EnvConfig);
+
+/// Argument `config` (or `base`): an `EnvConfig` or None.
+pub fn config_or_none(obj: &Bound<'_, PyAny>) -> PyResult<Option<EnvConfig>> {
+    if obj.is_none() {
+        return Ok(None);
+    }
+    obj.cast::<PyEnvConfig>()
+        .map(|c| Some(c.get().0.clone()))
+        .map_err(|_| invalid("config", obj, "must be an EnvConfig or None"))
+}
 
 fn parse_scenario(value: &Bound<'_, PyAny>) -> PyEncircleResult<Scenario> {
     if let Ok(s) = value.cast::<PyScenario>() {
@@ -244,11 +254,11 @@ macro_rules! env_config_methods {
             #[pyo3(signature = (base, caller, changes))]
             fn _apply(
                 py: Python<'_>,
-                base: Option<PyRef<'_, Self>>,
+                #[pyo3(from_py_with = config_or_none)] base: Option<EnvConfig>,
                 caller: &str,
                 changes: Option<&Bound<'_, PyDict>>,
             ) -> PyResult<Self> {
-                let base = base.map_or_else(EnvConfig::default, |b| b.0.clone());
+                let base = base.unwrap_or_default();
                 Ok(Self(build(py, caller, &base, changes)?))
             }
 
@@ -285,7 +295,10 @@ macro_rules! env_config_methods {
 
             /// The inverse of `to_dict`; unknown keys are errors, absent keys take their defaults.
             #[staticmethod]
-            fn from_dict(py: Python<'_>, data: &Bound<'_, PyDict>) -> PyResult<Self> {
+            fn from_dict(py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<Self> {
+                let data = data
+                    .cast::<PyDict>()
+                    .map_err(|_| invalid("data", data, "must be a dict (from EnvConfig.to_dict())"))?;
                 Ok(Self(build(
                     py,
                     "EnvConfig.from_dict",

@@ -22,7 +22,7 @@ pub fn repr_of(value: &Bound<'_, PyAny>) -> String {
 }
 
 /// `EncircleError::InvalidParameter` for argument `name` holding `value`.
-fn invalid(name: &str, value: &Bound<'_, PyAny>, allowed: &str) -> PyErr {
+pub(crate) fn invalid(name: &str, value: &Bound<'_, PyAny>, allowed: &str) -> PyErr {
     PyEncircleError(EncircleError::invalid(name, repr_of(value), allowed)).into()
 }
 

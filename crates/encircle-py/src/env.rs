@@ -14,11 +14,11 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
 use pythonize::pythonize;
 
-use crate::config::{build, PyEnvConfig};
+use crate::config::{build, config_or_none, PyEnvConfig};
 use crate::convert::{arg, snapshot_data};
 use crate::error::{
-    concurrent_use_error, detached, internal_error, read_only_buffer_error, PyEncircleError,
-    PyEncircleResult,
+    concurrent_use_error, detached, detached_interruptible, internal_error, read_only_buffer_error,
+    PyEncircleError, PyEncircleResult,
 };
 use crate::params::PyGuidanceParams;
 use crate::scenario::PyScenario;
@@ -234,13 +234,12 @@ impl PyEnvBatch {
     fn new(
         py: Python<'_>,
         #[pyo3(from_py_with = arg::num_envs)] num_envs: usize,
-        config: Option<PyRef<'_, PyEnvConfig>>,
+        #[pyo3(from_py_with = config_or_none)] config: Option<EnvConfig>,
         #[pyo3(from_py_with = arg::threads)] threads: Option<usize>,
         #[pyo3(from_py_with = arg::autoreset_mode)] autoreset_mode: Option<String>,
         changes: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let base = config.map_or_else(EnvConfig::default, |c| c.0.clone());
-        let config = build(py, "EnvBatch", &base, changes)?;
+        let config = build(py, "EnvBatch", &config.unwrap_or_default(), changes)?;
         let defaults = RunOptions::default();
         let options = RunOptions {
             threads: threads.unwrap_or(defaults.threads),
@@ -315,8 +314,13 @@ impl PyEnvBatch {
         let mut borrowed = self.buffers.borrow(py)?;
         let mut out = borrowed.outputs()?;
         let inner = &mut engine.inner;
-        detached(py, move || {
+        // One environment's reset is bounded (`limits::MAX_PURSUERS`): Ctrl-C is answered
+        // between two.
+        detached_interruptible(py, move |check| {
             for (e, s) in seeds.into_iter().enumerate() {
+                if e > 0 {
+                    check(e)?;
+                }
                 inner.reset_env(e, s, &mut out)?;
             }
             Ok(())
@@ -335,14 +339,15 @@ impl PyEnvBatch {
         let env = env_index(&engine.inner, env)?;
         let mut borrowed = self.buffers.borrow(py)?;
         let mut out = borrowed.outputs()?;
-        engine
-            .inner
-            .reset_env(env, seed.map(|s| (s, 0)), &mut out)
-            .map_err(|e| PyEncircleError(e).into())
+        let inner = &mut engine.inner;
+        detached(py, move || {
+            inner.reset_env(env, seed.map(|s| (s, 0)), &mut out)
+        })
     }
 
     /// One decision: `actions` is an (num_envs, n_pursuers) array in [-1, 1] (or None for
-    /// all zeros); entries of analytic or finished pursuers are ignored.
+    /// all zeros); entries of analytic or finished pursuers are ignored. Ctrl-C interrupts a
+    /// long decision between chunks of physics steps; the batch must then be reset.
     #[pyo3(signature = (actions=None))]
     fn step(&self, py: Python<'_>, actions: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
         let mut engine = self.engine()?;
@@ -378,8 +383,8 @@ impl PyEnvBatch {
         let mut out = borrowed.outputs()?;
         let Engine { inner, actions } = &mut *engine;
         let buffer = &*actions;
-        detached(py, move || {
-            inner.step(given.then_some(&buffer[..]), &mut out)
+        detached_interruptible(py, move |check| {
+            inner.step_with(given.then_some(&buffer[..]), &mut out, check)
         })
     }
 

@@ -57,7 +57,8 @@ impl From<PyEncircleError> for PyErr {
             EncircleError::UnknownOption { .. } => "UnknownOptionError",
             EncircleError::UnknownField { .. } => "UnknownKeywordError",
             EncircleError::ScenarioFile { .. } => "ScenarioError",
-            EncircleError::TooLarge { .. } => "ResourceError",
+            EncircleError::TooLarge { .. } | EncircleError::TooMuchWork { .. } => "ResourceError",
+            EncircleError::Unfinished { .. } => "ConfigError",
             EncircleError::Snapshot { .. } => "SnapshotError",
             // Reached only when the interruption did not come from a Python signal handler.
             EncircleError::Interrupted { .. } => {

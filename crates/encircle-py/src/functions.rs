@@ -12,7 +12,7 @@ use pyo3::prelude::*;
 
 use crate::convert::{arg, states_from_array, target_from_tuple};
 use crate::error::{detached, detached_interruptible, guarded, PyEncircleError};
-use crate::params::PyGuidanceParams;
+use crate::params::params_arg;
 use crate::trajectory::PyTrajectory;
 
 /// One environment reset to `states`, with the law evaluated at that instant.
@@ -43,13 +43,12 @@ pub fn law_names() -> Vec<&'static str> {
 pub fn guidance_accel<'py>(
     py: Python<'py>,
     states: &Bound<'py, PyAny>,
-    params: &PyGuidanceParams,
+    #[pyo3(from_py_with = params_arg)] params: GuidanceParams,
     #[pyo3(from_py_with = arg::target)] target: (f64, f64),
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     guarded(|| {
         let states = states_from_array("states", states)?;
         let target = target_from_tuple(target)?;
-        let params = params.0;
         let accel = detached(py, move || {
             Ok(evaluated(&states, target, params)?
                 .world(0)
@@ -106,7 +105,7 @@ pub fn nearest_colliding<'py>(
 pub fn simulate(
     py: Python<'_>,
     states: &Bound<'_, PyAny>,
-    params: &PyGuidanceParams,
+    #[pyo3(from_py_with = params_arg)] params: GuidanceParams,
     #[pyo3(from_py_with = arg::dt)] dt: Option<f64>,
     #[pyo3(from_py_with = arg::steps)] steps: usize,
     #[pyo3(from_py_with = arg::target)] target: (f64, f64),
@@ -116,7 +115,6 @@ pub fn simulate(
     guarded(|| {
         let states = states_from_array("states", states)?;
         let target = target_from_tuple(target)?;
-        let params = params.0;
         let defaults = SimOptions::steps(steps);
         let options = SimOptions {
             dt: dt.unwrap_or(defaults.dt),

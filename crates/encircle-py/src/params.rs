@@ -4,7 +4,7 @@ use encircle_core::guidance::GuidanceParams;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::arg;
+use crate::convert::{arg, invalid};
 use crate::error::{guarded, unexpected_keyword_error, PyEncircleError};
 
 /// Parameters of the paper's sliding-mode guidance law (keyword-only; SI units).
@@ -17,10 +17,23 @@ use crate::error::{guarded, unexpected_keyword_error, PyEncircleError};
 #[derive(Clone, PartialEq)]
 pub struct PyGuidanceParams(pub GuidanceParams);
 
+/// Argument `params`: a `GuidanceParams`.
+pub fn params_arg(obj: &Bound<'_, PyAny>) -> PyResult<GuidanceParams> {
+    obj.cast::<PyGuidanceParams>()
+        .map(|p| p.get().0)
+        .map_err(|_| invalid("params", obj, "must be a GuidanceParams"))
+}
+
+/// The constructor's keywords, in order.
+const KEYWORDS: &str = "speed, radius, k, lam, eta, width, sensing_range, accel_max, \
+                        boundary_layer, avoidance, rotation_guard, repulsion_ramp, repulsion_bound";
+
 #[pymethods]
 impl PyGuidanceParams {
+    /// `unknown` collects any other keyword, refused with `UnknownKeywordError` (pyo3 would
+    /// raise a bare `TypeError`).
     #[new]
-    #[pyo3(signature = (*, speed=40.0, radius=100.0, k=10.0, lam=0.9, eta=70000.0, width=100.0, sensing_range=50.0, accel_max=50.0, boundary_layer=0.0, avoidance=true, rotation_guard=0.0, repulsion_ramp=0.0, repulsion_bound=0.0))]
+    #[pyo3(signature = (*, speed=40.0, radius=100.0, k=10.0, lam=0.9, eta=70000.0, width=100.0, sensing_range=50.0, accel_max=50.0, boundary_layer=0.0, avoidance=true, rotation_guard=0.0, repulsion_ramp=0.0, repulsion_bound=0.0, **unknown))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         #[pyo3(from_py_with = arg::speed)] speed: f64,
@@ -36,7 +49,15 @@ impl PyGuidanceParams {
         #[pyo3(from_py_with = arg::rotation_guard)] rotation_guard: f64,
         #[pyo3(from_py_with = arg::repulsion_ramp)] repulsion_ramp: f64,
         #[pyo3(from_py_with = arg::repulsion_bound)] repulsion_bound: f64,
+        unknown: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        if let Some((key, _)) = unknown.and_then(|u| u.iter().next()) {
+            return Err(unexpected_keyword_error(
+                "GuidanceParams()",
+                &key.repr()?.to_string(),
+                KEYWORDS,
+            ));
+        }
         let p = GuidanceParams {
             speed,
             radius,

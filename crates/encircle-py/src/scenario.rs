@@ -10,8 +10,9 @@ use pythonize::pythonize;
 
 use crate::convert::{arg, from_python};
 use crate::error::{detached_interruptible, guarded, PyEncircleError};
-use crate::params::PyGuidanceParams;
+use crate::params::{params_arg, PyGuidanceParams};
 use crate::trajectory::PyTrajectory;
+use encircle_core::guidance::GuidanceParams;
 
 /// A scenario: initial conditions, target, guidance parameters, duration [s] and dt [s].
 ///
@@ -119,9 +120,9 @@ impl PyScenario {
     }
 
     /// The same scenario with other guidance parameters.
-    fn with_params(&self, params: &PyGuidanceParams) -> Self {
+    fn with_params(&self, #[pyo3(from_py_with = params_arg)] params: GuidanceParams) -> Self {
         Self(Scenario {
-            params: params.0,
+            params,
             ..self.0.clone()
         })
     }

@@ -14,11 +14,16 @@
 //! body, both in postcard (floats as their IEEE bytes). Reading checks the header, the body's
 //! checksum (CRC-32 detects every error of up to 32 consecutive bits, so any single flipped bit
 //! or byte is refused, not loaded as a slightly different state), that the body decodes with
-//! nothing left over, every length and index against the configuration, and (when restoring into an
+//! nothing left over, that every float is finite where the state must be (all but the
+//! closest-approach distances, +inf while no pair came within reach) and non-negative where
+//! it cannot be negative (distances, clocks, the metrics' integrals: `finite`), every length
+//! and index against the configuration, and (when restoring into an
 //! existing batch) that the configuration, batch size and autoreset mode are the batch's; any
 //! failure is an [`EncircleError::Snapshot`] saying what is wrong, and nothing is changed.
 
 use serde::{Deserialize, Serialize};
+
+mod finite;
 
 use super::{EnvBatch, OutputBuffers, Outputs};
 use crate::batch::World;
@@ -100,6 +105,10 @@ fn decode(bytes: &[u8]) -> Result<(Body, SnapshotSetup)> {
             rest.len()
         )));
     }
+    // After the checksum: what a resealed (or hand-made) snapshot could still get wrong.
+    if let Some(found) = finite::first_bad_float(&body) {
+        return Err(EncircleError::snapshot(format!("corrupt: {found}")));
+    }
     let config = EnvConfig::from_toml(&body.config).map_err(|e| {
         EncircleError::snapshot(format!("corrupt: its configuration is not valid ({e})"))
     })?;
@@ -150,6 +159,7 @@ fn config_difference(snapshot: &EnvConfig, here: &EnvConfig) -> String {
 impl EnvBatch {
     /// The batch's state with its last outputs `out` (see the module documentation) as bytes.
     pub fn snapshot(&self, out: &Outputs<'_>) -> Result<Vec<u8>> {
+        self.check_finished()?;
         self.check_outputs(out)?;
         let body = Body {
             config: self.config.to_toml()?,
@@ -217,6 +227,7 @@ impl EnvBatch {
         self.sim.replace_worlds(worlds);
         self.alive = body.alive;
         self.elapsed = body.elapsed;
+        self.unfinished.fill(false);
         body.outputs.copy_into(out);
         Ok(())
     }
@@ -289,6 +300,122 @@ mod tests {
         for e in 0..3 {
             assert_eq!(copy.summary(e).unwrap(), original.summary(e).unwrap());
         }
+    }
+
+    #[test]
+    fn a_decision_in_chunks_is_the_same_and_an_interrupted_one_must_be_reset() {
+        // 2 x 400 pursuers, 100 physics steps per decision: chunks of 81 steps.
+        let big = EnvConfig {
+            n_pursuers: Some(400),
+            decision_dt: 1.0,
+            ..config()
+        };
+        let batch = || {
+            let mut env = EnvBatch::new(2, big.clone(), RunOptions::default()).unwrap();
+            let mut out = OutputBuffers::for_env(&env);
+            env.reset(Some(1), &mut out.view()).unwrap();
+            (env, out)
+        };
+        let ((mut plain, mut plain_out), (mut chunked, mut chunked_out)) = (batch(), batch());
+        let mut calls = vec![];
+        for _ in 0..3 {
+            plain.step(None, &mut plain_out.view()).unwrap();
+            let mut check = |done| {
+                calls.push(done);
+                Ok(())
+            };
+            chunked
+                .step_with(None, &mut chunked_out.view(), &mut check)
+                .unwrap();
+            assert_eq!(chunked_out, plain_out);
+        }
+        assert_eq!(calls, [81; 3]);
+        let mut stop = |done| Err(EncircleError::Interrupted { done });
+        let err = chunked.step_with(None, &mut chunked_out.view(), &mut stop);
+        assert_eq!(err, Err(EncircleError::Interrupted { done: 81 }));
+        let unfinished = Err(EncircleError::Unfinished { env: 0 });
+        assert_eq!(chunked.step(None, &mut chunked_out.view()), unfinished);
+        assert!(chunked.snapshot(&chunked_out.view()).is_err());
+        chunked.reset_env(0, None, &mut chunked_out.view()).unwrap();
+        let unfinished = Err(EncircleError::Unfinished { env: 1 });
+        assert_eq!(chunked.step(None, &mut chunked_out.view()), unfinished);
+        chunked.reset(None, &mut chunked_out.view()).unwrap();
+        chunked.step(None, &mut chunked_out.view()).unwrap();
+    }
+
+    /// `bytes` with the first occurrence of `old`'s bytes replaced by `new`'s and the header's
+    /// checksum recomputed: what the checksum alone cannot refuse.
+    fn resealed(bytes: &[u8], old: &[u8], new: &[u8]) -> Vec<u8> {
+        let (header, body) = postcard::take_from_bytes::<Header>(bytes).unwrap();
+        let mut body = body.to_vec();
+        let at = body
+            .windows(old.len())
+            .position(|w| w == old)
+            .expect("the value is in the snapshot");
+        body[at..at + old.len()].copy_from_slice(new);
+        let header = Header {
+            checksum: crc32fast::hash(&body),
+            ..header
+        };
+        let mut out = postcard::to_allocvec(&header).unwrap();
+        out.extend(body);
+        out
+    }
+
+    #[test]
+    fn resealed_snapshots_with_unsound_floats_do_not_load() {
+        let sensing = EnvConfig {
+            sensing_range_std: 1.0,
+            sensing_dropout: 0.2,
+            ..config()
+        };
+        let mut env = EnvBatch::new(2, sensing, RunOptions::default()).unwrap();
+        let mut out = OutputBuffers::for_env(&env);
+        env.reset(Some(5), &mut out.view()).unwrap();
+        // 5 decisions: a time (1.25 s) that no other float of the state equals.
+        for _ in 0..5 {
+            env.step(None, &mut out.view()).unwrap();
+        }
+        let bytes = env.snapshot(&out.view()).unwrap();
+        // Sound state (closest approaches at +inf included) passes the check.
+        assert!(out.min_distance.contains(&f64::INFINITY));
+        env.restore(&bytes, &mut out.view()).unwrap();
+        let world = env.sim().world(0);
+        // Fields of the world, its perception and metrics, and the outputs: the walk reaches
+        // every float the body holds.
+        let seen = world.perception().unwrap().view(0).0[1].range;
+        let cases = [
+            (world.time(), "worlds[0].time"),
+            (
+                world.metrics()[1].effort_l2,
+                "worlds[0].metrics[1][0].effort_l2",
+            ),
+            (world.relative()[2].range, "worlds[0].rel[2].range"),
+            (seen, "worlds[0].perception.view[1].range"),
+        ];
+        for (old, path) in cases {
+            // Each of these fields is a distance, a clock or an integral: never negative.
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0] {
+                let bytes = resealed(&bytes, &old.to_le_bytes(), &bad.to_le_bytes());
+                let err = env.restore(&bytes, &mut out.view()).unwrap_err();
+                assert!(
+                    err.to_string().contains(&format!("`{path} = {bad}`")),
+                    "{err}"
+                );
+            }
+        }
+        let obs = resealed(&bytes, &out.obs[1].to_le_bytes(), &f32::NAN.to_le_bytes());
+        let err = env.restore(&obs, &mut out.view()).unwrap_err();
+        assert!(err.to_string().contains("`outputs.obs[1] = NaN`"), "{err}");
+        // Where +inf is sound, a NaN is not.
+        let inf = f64::INFINITY.to_le_bytes();
+        let nan = resealed(&bytes, &inf, &f64::NAN.to_le_bytes());
+        let err = env.restore(&nan, &mut out.view()).unwrap_err();
+        assert!(
+            err.to_string().contains("min_distance") && err.to_string().contains("= NaN`"),
+            "{err}"
+        );
+        env.restore(&bytes, &mut out.view()).unwrap();
     }
 
     #[test]
