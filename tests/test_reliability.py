@@ -374,6 +374,76 @@ def test_d8_the_unedited_copy_loads(tmp_path: Path):
     assert load_policy(hostile_copy(tmp_path, lambda m: None)).obs_dim == 28
 
 
+# D9: network sizes and rollout buffers count against the memory limit before anything is
+# allocated.
+def huge_network(meta: dict[str, Any]) -> None:
+    meta["architecture"].update(net_arch=[65536] * 16, obs_dim=2**20)
+
+
+def test_d9_sidecar_network_over_the_memory_limit(tmp_path: Path):
+    from encircle.learning.policy import load_policy
+
+    with pytest.raises(ResourceError, match=r"net_arch = \[65536, .*obs_dim = 1048576") as err:
+        load_policy(hostile_copy(tmp_path, huge_network))
+    assert "ENCIRCLE_MAX_BYTES" in str(err.value)
+
+
+def test_d9_sidecar_network_bound_follows_the_limit(tmp_path: Path):
+    from encircle.learning.experiment import LOADING_BYTES_PER_PARAMETER, network_parameters
+    from encircle.learning.policy import load_policy
+
+    path = hostile_copy(tmp_path, lambda m: None)
+    # The committed policy: 28 inputs, two layers of 64 for actor and critic, one action.
+    parameters = network_parameters(28, 1, [64, 64])
+    assert parameters == 2 * (29 * 64 + 65 * 64) + 65 + 65 + 1
+    previous = encircle.memory_limit()
+    try:
+        encircle.set_memory_limit(parameters * LOADING_BYTES_PER_PARAMETER - 1)
+        with pytest.raises(ResourceError, match="12163 parameters"):
+            load_policy(path)
+        encircle.set_memory_limit(parameters * LOADING_BYTES_PER_PARAMETER)
+        assert load_policy(path).obs_dim == 28
+    finally:
+        encircle.set_memory_limit(previous)
+
+
+@pytest.mark.parametrize(
+    ("option", "named"),
+    [("ppo.net_arch=[1000000000]", "ppo.net_arch"), (f"ppo.n_steps={2**36}", "rollout buffer")],
+    ids=["net_arch", "n_steps"],
+)
+def test_d9_experiment_network_and_rollout_over_the_limit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], option: str, named: str
+):
+    path = tmp_path / "e.toml"
+    path.write_text(TINY_EXPERIMENT)
+    err = usage_error(["train", str(path), "--out", str(tmp_path / "o"), "--set", option], capsys)
+    assert named in err and "ENCIRCLE_MAX_BYTES" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.toml"]
+
+
+def test_d9_committed_policy_networks_match_the_count():
+    """The count is the network SB3 builds (flatten and DeepSets encoders)."""
+    from encircle.learning.experiment import network_parameters
+    from encircle.learning.policy import load_policy
+
+    for name in ("residual-s0", "direct-s0", "swarm-s0"):
+        policy = load_policy(POLICY.parent / f"{name}.safetensors")
+        arch = policy.meta["architecture"]
+        encoder = arch.get("encoder")
+        count = network_parameters(
+            arch["obs_dim"],
+            arch["action_dim"],
+            arch["net_arch"],
+            encoder["width"] if encoder else None,
+            shared=arch["share_features_extractor"],
+        )
+        built = sum(p.numel() for p in policy.network.parameters())
+        # Exact without an encoder; with DeepSets the MLPs' inputs are counted at the whole
+        # observation, an upper bound.
+        assert count == built if encoder is None else built < count < 2 * built, name
+
+
 # D10: seed lists are materialised before any check.
 def test_d10_huge_episode_count_is_a_resource_error(capsys: pytest.CaptureFixture[str]):
     assert cli(["eval", "--controller", "sliding-mode", "--episodes", str(10**12)]) == 2

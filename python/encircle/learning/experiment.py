@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from encircle._native import memory_limit
+from encircle._native import EnvBatch, memory_limit
 from encircle.config import SEED_MAX, EnvConfig
 from encircle.exceptions import ConfigError, ResourceError, UnknownKeywordError
 
@@ -57,13 +57,18 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 __all__ = [
+    "LOADING_BYTES_PER_PARAMETER",
     "RECORD_BYTES",
+    "ROLLOUT_EXTRA_NUMBERS",
+    "TRAINING_BYTES_PER_PARAMETER",
     "ControllerTable",
     "EvaluationTable",
     "Experiment",
     "PPOTable",
     "check_episodes",
+    "check_memory",
     "load_experiment",
+    "network_parameters",
 ]
 
 MODES = ("residual", "direct")
@@ -95,6 +100,57 @@ def check_episodes(key: str, episodes: int) -> None:
             f"records at {RECORD_BYTES} bytes each, more than the limit of {limit} bytes "
             f"({limit / 2**30:.1f} GiB), so at most {limit // RECORD_BYTES} episodes; the limit "
             "is set by encircle.set_memory_limit or ENCIRCLE_MAX_BYTES"
+        )
+
+
+#: Bytes per network parameter while a policy trains: the float32 weight, its gradient and
+#: Adam's two moments.
+TRAINING_BYTES_PER_PARAMETER = 16
+#: Bytes per network parameter while a policy loads: the float32 weight and the copy read
+#: from the file.
+LOADING_BYTES_PER_PARAMETER = 8
+#: float32 numbers that SB3's rollout buffer holds per sample besides the observation and the
+#: action: reward, return, value, log-probability, advantage and episode start.
+ROLLOUT_EXTRA_NUMBERS = 6
+
+
+def network_parameters(
+    obs_dim: int,
+    action_dim: int,
+    net_arch: list[int] | dict[str, list[int]],
+    encoder_width: int | None = None,
+    shared: bool = True,
+) -> int:
+    """Parameters of SB3's ActorCriticPolicy on observations of `obs_dim` numbers: the actor
+    and critic MLPs of `net_arch` (one list for both, or ``{"pi": [...], "vf": [...]}``), the
+    action and value heads and the log standard deviations, and with a DeepSets encoder of
+    `encoder_width` features per neighbour (an upper bound of) its networks, one or (not
+    `shared`) one each for actor and critic."""
+
+    def mlp(inputs: int, widths: list[int]) -> tuple[int, int]:
+        total = 0
+        for width in widths:
+            total, inputs = total + (inputs + 1) * width, width
+        return total, inputs
+
+    pi, vf = (net_arch["pi"], net_arch["vf"]) if isinstance(net_arch, dict) else (net_arch,) * 2
+    width = encoder_width or 0
+    features = obs_dim + width
+    (actor, actor_out), (critic, critic_out) = mlp(features, pi), mlp(features, vf)
+    heads = (actor_out + 1) * action_dim + critic_out + 1 + action_dim
+    encoder = width * (width + 6) * (1 if shared else 2)
+    return actor + critic + heads + encoder
+
+
+def check_memory(what: str, need: int) -> None:
+    """Raises :class:`encircle.ResourceError` if `what` would need more than `need` bytes of
+    the memory limit (:func:`encircle.memory_limit`), before anything is allocated."""
+    limit = memory_limit()
+    if need > limit:
+        raise ResourceError(
+            f"{what} would need {need} bytes ({need / 2**30:.1f} GiB), more than the limit of "
+            f"{limit} bytes ({limit / 2**30:.1f} GiB); the limit is set by "
+            "encircle.set_memory_limit or ENCIRCLE_MAX_BYTES"
         )
 
 
@@ -302,6 +358,27 @@ class Experiment:
                 f"timesteps = {self.timesteps} rounded up to whole rollouts of {rollout} must be "
                 f"at most {BUDGET_MAX} (TensorBoard counts steps in a signed 64-bit integer)"
             )
+        self._check_training_memory()
+
+    def _check_training_memory(self) -> None:
+        """The network, its optimiser, the rollout buffer and a minibatch's activations
+        against the memory limit, before anything is built."""
+        p = self.ppo
+        obs_dim = EnvBatch(1, self.env).obs_dim
+        deepsets = p.encoder == "deepsets"
+        width = p.encoder_width if deepsets else None
+        parameters = network_parameters(obs_dim, 1, p.net_arch, width, shared=not deepsets)
+        network = parameters * TRAINING_BYTES_PER_PARAMETER
+        rollout = self.rollout * (obs_dim + 1 + ROLLOUT_EXTRA_NUMBERS) * 4
+        # Actor and critic activations and their gradients, float32.
+        minibatch = p.batch_size * (obs_dim + (width or 0) + 2 * sum(p.net_arch)) * 4 * 2
+        check_memory(
+            f"ppo.net_arch = {p.net_arch}, ppo.n_steps = {p.n_steps} and ppo.batch_size = "
+            f"{p.batch_size}: the network ({parameters} parameters, {network} bytes to train), "
+            f"the rollout buffer of ppo.n_steps x slots = {self.rollout} samples ({rollout} "
+            f"bytes) and a minibatch ({minibatch} bytes)",
+            network + rollout + minibatch,
+        )
 
     @property
     def slots(self) -> int:

@@ -43,6 +43,11 @@ import numpy as np
 
 from encircle import atomic
 from encircle.exceptions import PolicyError
+from encircle.learning.experiment import (
+    LOADING_BYTES_PER_PARAMETER,
+    check_memory,
+    network_parameters,
+)
 
 __all__ = [
     "CHUNK_ROWS",
@@ -368,6 +373,7 @@ def _read_sidecar(path: Path) -> dict[str, Any]:
             f"encircle reads {FORMAT_VERSION}"
         )
     _check_architecture(meta.get("architecture"), path)
+    _check_network_memory(meta["architecture"], path)
     _check_normalization(meta.get("obs_normalization"), meta["architecture"]["obs_dim"], path)
     if not isinstance(meta.get("env_config", {}), dict):
         raise PolicyError(
@@ -425,6 +431,24 @@ def _check_architecture(arch: Any, path: Path) -> None:
             "action_dim, action_low, action_high, log_std_init and optionally encoder "
             '({"name": "deepsets", "neighbours": k, "width": w})'
         )
+
+
+def _check_network_memory(arch: dict[str, Any], path: Path) -> None:
+    """The network that `arch` describes, and the weights read for it, against the memory
+    limit before either is built or read."""
+    encoder = arch.get("encoder")
+    parameters = network_parameters(
+        arch["obs_dim"],
+        arch["action_dim"],
+        arch["net_arch"],
+        encoder["width"] if encoder else None,
+        shared=arch["share_features_extractor"],
+    )
+    check_memory(
+        f"`{path}`: a network of net_arch = {arch['net_arch']} on obs_dim = {arch['obs_dim']} "
+        f"({parameters} parameters)",
+        parameters * LOADING_BYTES_PER_PARAMETER,
+    )
 
 
 def _valid_encoder(encoder: Any, obs_dim: int) -> bool:
