@@ -713,6 +713,31 @@ def test_d13_a_failed_swap_restores_the_old_folder(tmp_path: Path, monkeypatch: 
     assert (out / "old.txt").read_text() == "old"
 
 
+# Found by the fuzzer of experiment and sweep files (fuzz/python/fuzz_api.py): integers past
+# float range, or past the digits Python reads, escaped as OverflowError / ValueError.
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[ppo]\nlearning_rate = 1" + "0" * 400, "ppo.learning_rate is an integer of 401 digits"),
+        ("[evaluation]\nepisodes = 1" + "0" * 400, "about 2^"),
+        ("timesteps = " + "9" * 5000, "more than 4300 digits"),
+    ],
+    ids=["float-field", "episodes-gib", "digits"],
+)
+def test_experiment_integers_past_float_range(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
+):
+    path = tmp_path / "e.toml"
+    path.write_text(text + "\n")
+    assert message in usage_error(["train", str(path), "--out", str(tmp_path / "o")], capsys)
+
+
+def test_sweep_float_field_past_float_range(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    path = write_sweep(tmp_path, "cpus_per_trial = 1" + "0" * 400)
+    err = usage_error(["sweep", str(path), "--out", str(tmp_path / "o")], capsys)
+    assert "cpus_per_trial is an integer of 401 digits" in err
+
+
 # D14: Scenario.run's memory estimate covers the arrays it returns (it was 17% low).
 @pytest.mark.parametrize(
     "keywords",

@@ -5,8 +5,11 @@ with finite outputs, or raise a typed error (``encircle.EncircleError``, or the 
 ``encircle.EncircleError`` alone: env snapshots with flipped bits, bytes overwritten (NaN among
 them) or cut short must be refused (a ``SnapshotError``) or load into a state that steps to
 finite outputs; policy sidecars with values replaced (other types, integers beyond float range,
-deep nesting) must be refused (a ``PolicyError``) or load. A panic, an ``InternalError``, any
-other exception, a non-finite output or a crash of the interpreter is a bug.
+deep nesting) must be refused (a ``PolicyError``) or load; experiment and sweep files (keys
+set to values of any kind, the text edited or cut) must be refused or load; command lines
+(``encircle.cli.main``) must exit 0, 1 or 2 with one line on stderr that is no internal error,
+or with argparse's one-line exit 2. A panic, an ``InternalError``, any other exception, a
+non-finite output or a crash of the interpreter is a bug.
 
     python fuzz/python/fuzz_api.py --seconds 600      # fuzz for 10 minutes, print the counts
     python fuzz/python/fuzz_api.py --replay           # run every input of the corpus once
@@ -45,7 +48,7 @@ import encircle
 CORPUS = Path(__file__).resolve().parents[1] / "corpus" / "python"
 ALLOWED = (encircle.EncircleError, TypeError, OverflowError)
 #: Calls whose input is a file from elsewhere: only encircle's own errors are allowed.
-FILE_CALLS = ("snapshot", "sidecar")
+FILE_CALLS = ("snapshot", "sidecar", "experiment", "sweep", "cli")
 #: A committed policy whose sidecar the "sidecar" call mutates.
 POLICY = Path(__file__).resolve().parents[2] / "docs" / "results" / "policies" / "residual-s0"
 PARAM_NAMES = (
@@ -269,6 +272,256 @@ def call_sidecar(args: dict[str, Any]) -> None:
         shutil.rmtree(folder)
 
 
+#: The base of the "experiment" call's files (and the experiment a "sweep" file names): a
+#: tiny experiment that loads.
+EXPERIMENT: dict[str, Any] = {
+    "timesteps": 300,
+    "seeds": [0],
+    "checkpoints": 0,
+    "env": {"max_time": 10.0},
+    "controller": {"num_envs": 2},
+    "ppo": {"n_steps": 32, "batch_size": 128, "n_epochs": 1},
+    "evaluation": {"episodes": 2, "interval": 0},
+}
+EXPERIMENT_KEYS = (
+    ("timesteps",),
+    ("seeds",),
+    ("checkpoints",),
+    ("torch_threads",),
+    ("update_threads",),
+    ("env",),
+    ("env", "max_time"),
+    ("env", "n_pursuers"),
+    ("env", "decision_dt"),
+    ("env", "dt"),
+    ("env", "scenario"),
+    ("env", "bogus"),
+    ("controller", "mode"),
+    ("controller", "num_envs"),
+    ("controller", "sizes"),
+    ("ppo", "n_steps"),
+    ("ppo", "batch_size"),
+    ("ppo", "net_arch"),
+    ("ppo", "learning_rate"),
+    ("ppo", "encoder"),
+    ("evaluation", "episodes"),
+    ("evaluation", "first_seed"),
+    ("bogus",),
+)
+#: The base of the "sweep" call's files: one variant of the tiny experiment.
+SWEEP: dict[str, Any] = {
+    "experiment": "tiny.toml",
+    "seeds": [0],
+    "heldout": {"first_seed": 10000, "episodes": 4},
+    "variant": [{"name": "v", "set": {"env.residual_scale": 20.0}}],
+}
+SWEEP_KEYS = (
+    ("experiment",),
+    ("seeds",),
+    ("baselines",),
+    ("cpus_per_trial",),
+    ("max_concurrent",),
+    ("bootstrap_reps",),
+    ("heldout",),
+    ("heldout", "episodes"),
+    ("heldout", "first_seed"),
+    ("heldout", "radii"),
+    ("variant",),
+    ("bogus",),
+)
+
+
+def toml_text(value: Any) -> str:
+    """`value` as TOML (tables inline, so that every key sits at one place); a dict
+    ``{"deep": d}`` is an array nested d deep, None a key left out."""
+    if isinstance(value, dict) and set(value) == {"deep"}:
+        return "[" * value["deep"] + "]" * value["deep"]
+    if isinstance(value, dict):
+        items = (f"{json.dumps(k)} = {toml_text(v)}" for k, v in value.items() if v is not None)
+        return "{" + ", ".join(items) + "}"
+    if isinstance(value, list):
+        return "[" + ", ".join(toml_text(v) for v in value if v is not None) + "]"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return toml_number(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    return str(value)
+
+
+def toml_file(base: dict[str, Any], args: dict[str, Any]) -> str:
+    """`base` with the edits of `args` (paths and values), as TOML text with the text edits of
+    `args` (offset, replacement) applied and cut to `keep` characters."""
+    data = json.loads(json.dumps(base))
+    _edit(data, args["edits"])
+    text = "".join(f"{json.dumps(k)} = {toml_text(v)}\n" for k, v in data.items() if v is not None)
+    for offset, replacement in args["text_edits"]:
+        at = offset % (len(text) + 1)
+        text = text[:at] + replacement + text[at + len(replacement) :]
+    return text[: args["keep"]]
+
+
+def _edit(data: dict[str, Any], edits: list[tuple[list[str], Any]]) -> None:
+    for path, value in edits:
+        node = data
+        for key in path[:-1]:
+            node = node.setdefault(key, {}) if isinstance(node, dict) else {}
+        if isinstance(node, dict):
+            node[path[-1]] = value
+
+
+def _folder(name: str) -> Path:
+    """A fixed, empty folder (error messages name files in it, so they repeat across runs)."""
+    folder = Path(tempfile.gettempdir()) / f"encircle-fuzz-{name}"
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir()
+    return folder
+
+
+def call_experiment(args: dict[str, Any]) -> None:
+    from encircle.learning.experiment import load_experiment
+
+    folder = _folder("experiment")
+    try:
+        (folder / "e.toml").write_text(toml_file(EXPERIMENT, args), errors="surrogatepass")
+        load_experiment(folder / "e.toml")
+    finally:
+        shutil.rmtree(folder)
+
+
+def call_sweep(args: dict[str, Any]) -> None:
+    from encircle.learning.sweep import load_sweep
+
+    folder = _folder("sweep")
+    try:
+        (folder / "tiny.toml").write_text(toml_file(EXPERIMENT, EDITLESS))
+        (folder / "s.toml").write_text(toml_file(SWEEP, args), errors="surrogatepass")
+        load_sweep(folder / "s.toml").plan(folder / "out")
+    finally:
+        shutil.rmtree(folder)
+
+
+EDITLESS: dict[str, Any] = {"edits": [], "text_edits": [], "keep": 1 << 20}
+
+
+def toml_args(keys: tuple[tuple[str, ...], ...]) -> st.SearchStrategy[dict[str, Any]]:
+    """Edits of the keys `keys` to values of any kind, then of the text."""
+    return st.fixed_dictionaries(
+        {
+            "edits": st.lists(
+                st.tuples(st.sampled_from(keys).map(list), sidecar_values()), max_size=3
+            ),
+            "text_edits": st.one_of(
+                st.just([]),
+                st.just([]),
+                st.lists(st.tuples(st.integers(0, 4096), st.text(max_size=4)), max_size=2),
+            ),
+            "keep": st.one_of(st.just(1 << 20), st.just(1 << 20), st.integers(0, 400)),
+        }
+    )
+
+
+def cli_values() -> st.SearchStrategy[str]:
+    """Option values as a shell passes them: numbers of any size, names, TOML, text."""
+    return st.one_of(
+        st.integers(-3, 5).map(str),
+        st.integers(-(2**70), 2**70).map(str),
+        numbers().map(repr),
+        st.sampled_from(["sliding-mode", "paper-six", "reciprocal", "x=1", "[[[", "", "nan"]),
+        st.text(max_size=6),
+    )
+
+
+def cheap(*values: str) -> st.SearchStrategy[str]:
+    """Values of an option that scales the work: small, refused, or not a number (a valid
+    large one would run for minutes)."""
+    return st.sampled_from([*values, "0", "-1", "nan", "inf", "x", "1e400", str(2**70)])
+
+
+#: The options of the "cli" call (of any command: the others' are usage errors) and their
+#: values; None for a flag.
+CLI_OPTIONS: dict[str, st.SearchStrategy[str] | None] = {
+    "--seed": cli_values(),
+    "--episodes": cheap("1", "2", str(10**12)),
+    "--duration": cheap("0.1", "0.2", "1e9"),
+    "--n-pursuers": cheap("1", "3", "40000"),
+    "--dt": cheap("0.01", "0.02", "1e-9"),
+    "--max-time": cheap("1", "2", "1e12"),
+    "--batch": cheap("1", "2"),
+    "--timesteps": cheap("1", "300"),
+    "--k": cli_values(),
+    "--controller": cli_values(),
+    "--obstacles": cli_values(),
+    "--sensing-dropout": cli_values(),
+    "--safety-filter": cli_values(),
+    "--set": cli_values(),
+    "--seeds": cli_values(),
+    "--num-cpus": cli_values(),
+    "--bogus": cli_values(),
+    "--report-only": None,
+    "--overwrite": None,
+}
+
+
+@st.composite
+def cli_argvs(draw: st.DrawFn) -> list[str]:
+    """A command (mostly the cheap ones: `run` writes figures, `train` and `sweep` get a
+    missing or a broken file, `reproduce` an output folder under a file), then options."""
+    command = draw(
+        st.sampled_from(["eval"] * 6 + ["run", "train", "sweep", "reproduce", "bogus", ""])
+    )
+    argv = [command] if command else []
+    if command == "run":
+        argv += [draw(st.sampled_from(["paper-six", "random-annulus", "bogus", ""]))]
+        argv += ["--duration", draw(cheap("0.1", "0.2"))]
+    if command in ("train", "sweep"):
+        argv += [draw(st.sampled_from(["missing.toml", "deep.toml", "text.toml"]))]
+    if command == "eval":
+        argv += ["--episodes", draw(cheap("1", "2"))]
+    for _ in range(draw(st.integers(0, 3))):
+        option = draw(st.sampled_from(sorted(CLI_OPTIONS)))
+        value = CLI_OPTIONS[option]
+        argv += [option] if value is None else [option, draw(value)]
+    return argv
+
+
+def call_cli(args: dict[str, Any]) -> str:
+    """The command line on `args["argv"]` (with `--out` in a fresh folder): exit status 0, 1 or
+    2 with one line on stderr that is no internal error, or argparse's exit 2 with one line."""
+    import contextlib
+    import io
+
+    from encircle.cli import main as cli
+
+    folder = _folder("cli")
+    (folder / "deep.toml").write_text("x = " + "[" * 5000 + "]" * 5000 + "\n")
+    (folder / "text.toml").write_text("not toml\n")
+    argv = [str(folder / a) if a.endswith(".toml") else a for a in args["argv"]]
+    # `reproduce` runs for long: it gets a folder it must refuse, under a file.
+    out = folder / ("text.toml/sub" if argv[:1] == ["reproduce"] else "out")
+    err = io.StringIO()
+    status: object
+    try:
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+            try:
+                status = cli([*argv, "--out", str(out)])
+            except SystemExit as exit_:
+                status = -1 if exit_.code == 2 else exit_.code
+    finally:
+        shutil.rmtree(folder)
+    lines = err.getvalue().strip().splitlines()
+    assert status in (-1, 0, 1, 2), (status, lines)
+    if status == 0:
+        return "ok"
+    # A failure is one line (a progress bar may come before it), never an internal error.
+    assert lines and lines[-1].startswith("encircle"), lines
+    assert "internal error" not in lines[-1], lines[-1]
+    assert status != -1 or len(lines) == 1, lines
+    kind = "argparse" if status == -1 else f"exit {status}"
+    return f"{kind}: {' '.join(lines[-1].split()[1:4])}"
+
+
 SIDECAR_KEYS = (
     ("format",),
     ("format_version",),
@@ -297,7 +550,9 @@ def sidecar_values() -> st.SearchStrategy[Any]:
     )
 
 
-CALLS: dict[str, tuple[Callable[[dict[str, Any]], None], st.SearchStrategy[dict[str, Any]]]] = {
+CALLS: dict[
+    str, tuple[Callable[[dict[str, Any]], str | None], st.SearchStrategy[dict[str, Any]]]
+] = {
     "simulate": (
         call_simulate,
         st.fixed_dictionaries(
@@ -369,6 +624,9 @@ CALLS: dict[str, tuple[Callable[[dict[str, Any]], None], st.SearchStrategy[dict[
             }
         ),
     ),
+    "experiment": (call_experiment, toml_args(EXPERIMENT_KEYS)),
+    "sweep": (call_sweep, toml_args(SWEEP_KEYS)),
+    "cli": (call_cli, st.fixed_dictionaries({"argv": cli_argvs()})),
     "sidecar": (
         call_sidecar,
         st.fixed_dictionaries(
@@ -387,7 +645,7 @@ def outcome(name: str, args: dict[str, Any]) -> str:
     """Runs one input; returns its kind ("ok" or the typed error), raises on a bug."""
     call, _ = CALLS[name]
     try:
-        call(args)
+        kind = call(args)
     except ALLOWED as err:
         if name in FILE_CALLS and not isinstance(err, encircle.EncircleError):
             raise
@@ -395,7 +653,8 @@ def outcome(name: str, args: dict[str, Any]) -> str:
             raise
         words = str(err).split()
         return f"{type(err).__name__}: {' '.join(words[:3])}"
-    return "ok"
+    # The command line reports its own outcome.
+    return kind or "ok"
 
 
 def fuzz(
@@ -457,7 +716,7 @@ def _save(name: str, kind: str, args: dict[str, Any]) -> None:
 def _decode(args: dict[str, Any]) -> dict[str, Any]:
     if "target" in args:
         args["target"] = tuple(args["target"])
-    for key in ("writes", "edits"):
+    for key in ("writes", "edits", "text_edits"):
         if key in args:
             args[key] = [tuple(item) for item in args[key]]
     return args

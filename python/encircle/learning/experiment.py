@@ -88,6 +88,13 @@ BUDGET_MAX = 2**63 - 1
 RECORD_BYTES = 4096
 
 
+def gib(size: int) -> str:
+    """A byte count in GiB, for messages (counts past float range included)."""
+    if size.bit_length() > 1000:
+        return f"about 2^{size.bit_length()} bytes"
+    return f"{size / 2**30:.1f} GiB"
+
+
 def check_episodes(key: str, episodes: int) -> None:
     """Raises :class:`encircle.ResourceError` if `episodes` episodes (the value of the setting
     `key`) would hold more memory in their records than the limit
@@ -96,9 +103,9 @@ def check_episodes(key: str, episodes: int) -> None:
     need = episodes * RECORD_BYTES
     if need > limit:
         raise ResourceError(
-            f"{key} = {episodes} episodes would hold {need} bytes ({need / 2**30:.1f} GiB) of "
+            f"{key} = {episodes} episodes would hold {need} bytes ({gib(need)}) of "
             f"records at {RECORD_BYTES} bytes each, more than the limit of {limit} bytes "
-            f"({limit / 2**30:.1f} GiB), so at most {limit // RECORD_BYTES} episodes; the limit "
+            f"({gib(limit)}), so at most {limit // RECORD_BYTES} episodes; the limit "
             "is set by encircle.set_memory_limit or ENCIRCLE_MAX_BYTES"
         )
 
@@ -148,8 +155,8 @@ def check_memory(what: str, need: int) -> None:
     limit = memory_limit()
     if need > limit:
         raise ResourceError(
-            f"{what} would need {need} bytes ({need / 2**30:.1f} GiB), more than the limit of "
-            f"{limit} bytes ({limit / 2**30:.1f} GiB); the limit is set by "
+            f"{what} would need {need} bytes ({gib(need)}), more than the limit of "
+            f"{limit} bytes ({gib(limit)}); the limit is set by "
             "encircle.set_memory_limit or ENCIRCLE_MAX_BYTES"
         )
 
@@ -469,7 +476,7 @@ class Experiment:
 def read_toml(path: Path, what: str) -> dict[str, Any]:
     """The tables of the TOML file `path` (an experiment or a sweep file: `what`), or a
     ConfigError naming the file and why it cannot be read (unreadable, not UTF-8, not TOML,
-    nested too deeply for the parser)."""
+    an integer past Python's 4300 digits, nested too deeply for the parser)."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
@@ -482,6 +489,12 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"`{path}` is not valid TOML: {err}") from None
+    except ValueError:
+        # Python's limit on the digits of an integer read from text.
+        raise ConfigError(
+            f"`{path}` holds an integer of more than {sys.get_int_max_str_digits()} digits, "
+            "more than Python reads"
+        ) from None
     except RecursionError:
         raise ConfigError(
             f"`{path}` nests arrays or tables too deeply for the TOML parser"
@@ -542,7 +555,14 @@ def _typed(value: Any, hint: Any, key: str) -> Any:
     )
     if not ok:
         raise ConfigError(f"{key} = {value!r} must be a {hint.__name__}")
-    return float(value) if hint is float else value
+    if hint is not float:
+        return value
+    try:
+        return float(value)
+    except OverflowError:
+        raise ConfigError(
+            f"{key} is an integer of {len(str(value))} digits, beyond the range of a float"
+        ) from None
 
 
 def _seed_range(table: str, first: int, episodes: int) -> None:
