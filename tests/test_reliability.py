@@ -177,17 +177,32 @@ def seconds_to_interrupt(call: Callable[[], object]) -> float:
         signal.signal(signal.SIGINT, previous)
 
 
+DENSE = {"n_pursuers": 20_000, "decision_dt": 5.0}
+
+
 def test_d3_step_answers_ctrl_c_within_a_second():
     # A dense swarm of 20,000: one decision of 500 physics steps takes about 90 s.
-    env = BatchEnv(1, n_pursuers=20_000, decision_dt=5.0)
+    env = BatchEnv(1, **DENSE)
     env.reset(seed=0)
+    saved = env.state_dict()
     assert seconds_to_interrupt(lambda: env.step(None)) < 2.0
     # The interrupted decision is not stepped on from the middle, nor saved.
     with pytest.raises(ConfigError, match="interrupted step"):
         env.step(None)
     with pytest.raises(ConfigError, match="interrupted step"):
         env.state_dict()
+    # A snapshot or a reset puts it back at a decision.
+    env.load_state_dict(saved)
+    assert env.state_dict() == saved
     env.reset(seed=0)
+
+
+def test_d3_vec_env_step_answers_ctrl_c_within_a_second():
+    from encircle.sb3 import EncircleVecEnv
+
+    vec = EncircleVecEnv(1, **DENSE)
+    vec.reset()
+    assert seconds_to_interrupt(lambda: vec.step(np.zeros((20_000, 1)))) < 2.0
 
 
 def test_d3_reset_answers_ctrl_c_between_environments():
