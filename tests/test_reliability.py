@@ -398,9 +398,17 @@ def huge_network(meta: dict[str, Any]) -> None:
 def test_d9_sidecar_network_over_the_memory_limit(tmp_path: Path):
     from encircle.learning.policy import load_policy
 
+    path = hostile_copy(tmp_path, huge_network)
     with pytest.raises(ResourceError, match=r"net_arch = \[65536, .*obs_dim = 1048576") as err:
-        load_policy(hostile_copy(tmp_path, huge_network))
+        load_policy(path)
     assert "ENCIRCLE_MAX_BYTES" in str(err.value)
+
+
+def test_d9_cli_eval_of_an_oversized_policy(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    path = hostile_copy(tmp_path, huge_network)
+    argv = ["eval", "--controller", str(path), "--episodes", "1", "--out", str(tmp_path / "o")]
+    assert "parameters) would need" in usage_error(argv, capsys)
+    assert not (tmp_path / "o").exists()
 
 
 def test_d9_sidecar_network_bound_follows_the_limit(tmp_path: Path):
