@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from encircle._native import memory_limit
+from encircle._native import EnvBatch, memory_limit
 from encircle.config import SEED_MAX, EnvConfig
 from encircle.exceptions import ConfigError, ResourceError, UnknownKeywordError
 
@@ -57,13 +57,18 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 __all__ = [
+    "LOADING_BYTES_PER_PARAMETER",
     "RECORD_BYTES",
+    "ROLLOUT_EXTRA_NUMBERS",
+    "TRAINING_BYTES_PER_PARAMETER",
     "ControllerTable",
     "EvaluationTable",
     "Experiment",
     "PPOTable",
     "check_episodes",
+    "check_memory",
     "load_experiment",
+    "network_parameters",
 ]
 
 MODES = ("residual", "direct")
@@ -85,6 +90,13 @@ BUDGET_MAX = 2**63 - 1
 RECORD_BYTES = 4096
 
 
+def gib(size: int) -> str:
+    """A byte count in GiB, for messages (counts past float range included)."""
+    if size.bit_length() > 1000:
+        return f"about 2^{size.bit_length()} bytes"
+    return f"{size / 2**30:.1f} GiB"
+
+
 def check_episodes(key: str, episodes: int) -> None:
     """Raises :class:`encircle.ResourceError` if `episodes` episodes (the value of the setting
     `key`) would hold more memory in their records than the limit
@@ -93,10 +105,61 @@ def check_episodes(key: str, episodes: int) -> None:
     need = episodes * RECORD_BYTES
     if need > limit:
         raise ResourceError(
-            f"{key} = {episodes} episodes would hold {need} bytes ({need / 2**30:.1f} GiB) of "
+            f"{key} = {episodes} episodes would hold {need} bytes ({gib(need)}) of "
             f"records at {RECORD_BYTES} bytes each, more than the limit of {limit} bytes "
-            f"({limit / 2**30:.1f} GiB), so at most {limit // RECORD_BYTES} episodes; the limit "
+            f"({gib(limit)}), so at most {limit // RECORD_BYTES} episodes; the limit "
             "is set by encircle.set_memory_limit or ENCIRCLE_MAX_BYTES"
+        )
+
+
+#: Bytes per network parameter while a policy trains: the float32 weight, its gradient and
+#: Adam's two moments.
+TRAINING_BYTES_PER_PARAMETER = 16
+#: Bytes per network parameter while a policy loads: the float32 weight and the copy read
+#: from the file.
+LOADING_BYTES_PER_PARAMETER = 8
+#: float32 numbers that SB3's rollout buffer holds per sample besides the observation and the
+#: action: reward, return, value, log-probability, advantage and episode start.
+ROLLOUT_EXTRA_NUMBERS = 6
+
+
+def network_parameters(
+    obs_dim: int,
+    action_dim: int,
+    net_arch: list[int] | dict[str, list[int]],
+    encoder_width: int | None = None,
+    shared: bool = True,
+) -> int:
+    """Parameters of SB3's ActorCriticPolicy on observations of `obs_dim` numbers: the actor
+    and critic MLPs of `net_arch` (one list for both, or ``{"pi": [...], "vf": [...]}``), the
+    action and value heads and the log standard deviations, and with a DeepSets encoder of
+    `encoder_width` features per neighbour (an upper bound of) its networks, one or (not
+    `shared`) one each for actor and critic."""
+
+    def mlp(inputs: int, widths: list[int]) -> tuple[int, int]:
+        total = 0
+        for width in widths:
+            total, inputs = total + (inputs + 1) * width, width
+        return total, inputs
+
+    pi, vf = (net_arch["pi"], net_arch["vf"]) if isinstance(net_arch, dict) else (net_arch,) * 2
+    width = encoder_width or 0
+    features = obs_dim + width
+    (actor, actor_out), (critic, critic_out) = mlp(features, pi), mlp(features, vf)
+    heads = (actor_out + 1) * action_dim + critic_out + 1 + action_dim
+    encoder = width * (width + 6) * (1 if shared else 2)
+    return actor + critic + heads + encoder
+
+
+def check_memory(what: str, need: int) -> None:
+    """Raises :class:`encircle.ResourceError` if `what` would need more than `need` bytes of
+    the memory limit (:func:`encircle.memory_limit`), before anything is allocated."""
+    limit = memory_limit()
+    if need > limit:
+        raise ResourceError(
+            f"{what} would need {need} bytes ({gib(need)}), more than the limit of "
+            f"{limit} bytes ({gib(limit)}); the limit is set by "
+            "encircle.set_memory_limit or ENCIRCLE_MAX_BYTES"
         )
 
 
@@ -340,6 +403,27 @@ class Experiment:
                 f"must be at most {BUDGET_MAX} (TensorBoard counts steps in a signed 64-bit "
                 "integer)"
             )
+        self._check_training_memory()
+
+    def _check_training_memory(self) -> None:
+        """The network, its optimiser, the rollout buffer and a minibatch's activations
+        against the memory limit, before anything is built."""
+        p = self.ppo
+        obs_dim = EnvBatch(1, self.env).obs_dim
+        deepsets = p.encoder == "deepsets"
+        width = p.encoder_width if deepsets else None
+        parameters = network_parameters(obs_dim, 1, p.net_arch, width, shared=not deepsets)
+        network = parameters * TRAINING_BYTES_PER_PARAMETER
+        rollout = self.rollout * (obs_dim + 1 + ROLLOUT_EXTRA_NUMBERS) * 4
+        # Actor and critic activations and their gradients, float32.
+        minibatch = p.batch_size * (obs_dim + (width or 0) + 2 * sum(p.net_arch)) * 4 * 2
+        check_memory(
+            f"ppo.net_arch = {p.net_arch}, ppo.n_steps = {p.n_steps} and ppo.batch_size = "
+            f"{p.batch_size}: the network ({parameters} parameters, {network} bytes to train), "
+            f"the rollout buffer of ppo.n_steps x slots = {self.rollout} samples ({rollout} "
+            f"bytes) and a minibatch ({minibatch} bytes)",
+            network + rollout + minibatch,
+        )
 
     @property
     def stages(self) -> list[list[int]]:
@@ -447,7 +531,7 @@ class Experiment:
 def read_toml(path: Path, what: str) -> dict[str, Any]:
     """The tables of the TOML file `path` (an experiment or a sweep file: `what`), or a
     ConfigError naming the file and why it cannot be read (unreadable, not UTF-8, not TOML,
-    nested too deeply for the parser)."""
+    an integer past Python's 4300 digits, nested too deeply for the parser)."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
@@ -460,6 +544,12 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"`{path}` is not valid TOML: {err}") from None
+    except ValueError:
+        # Python's limit on the digits of an integer read from text.
+        raise ConfigError(
+            f"`{path}` holds an integer of more than {sys.get_int_max_str_digits()} digits, "
+            "more than Python reads"
+        ) from None
     except RecursionError:
         raise ConfigError(
             f"`{path}` nests arrays or tables too deeply for the TOML parser"
@@ -520,7 +610,14 @@ def _typed(value: Any, hint: Any, key: str) -> Any:
     )
     if not ok:
         raise ConfigError(f"{key} = {value!r} must be a {hint.__name__}")
-    return float(value) if hint is float else value
+    if hint is not float:
+        return value
+    try:
+        return float(value)
+    except OverflowError:
+        raise ConfigError(
+            f"{key} is an integer of {len(str(value))} digits, beyond the range of a float"
+        ) from None
 
 
 def _seed_range(table: str, first: int, episodes: int) -> None:
