@@ -62,3 +62,20 @@ def test_a_curriculum_trains_its_stages_in_turn(tmp_path: Path, monkeypatch: pyt
 def test_bad_curricula_are_refused(changes: dict, names: str):
     with pytest.raises(ConfigError, match=names.replace("[", r"\[").replace("]", r"\]")):
         training.experiment_of("test", None, {**SMALL, **changes})
+
+
+def test_the_largest_stage_counts_against_the_memory_limit(monkeypatch: pytest.MonkeyPatch):
+    from encircle.learning import experiment
+
+    needs: list[int] = []
+
+    def record(what: str, need: int) -> None:
+        if what.startswith("ppo.net_arch"):
+            needs.append(need)
+
+    monkeypatch.setattr(experiment, "check_memory", record)
+    final = []
+    for changes in ({"curriculum": [[2]]}, {"curriculum": [[2], [2, 4]]}, {"sizes": [2, 4]}):
+        training.experiment_of("test", None, {**SMALL, **changes})
+        final.append(needs[-1])  # the last experiment built is the changed one
+    assert final[0] < final[1] == final[2]

@@ -104,13 +104,13 @@ pub fn nearest_colliding<'py>(
 pub fn unrecoverable_pair(
     py: Python<'_>,
     states: &Bound<'_, PyAny>,
-    params: &PyGuidanceParams,
+    #[pyo3(from_py_with = params_arg)] params: GuidanceParams,
     #[pyo3(from_py_with = arg::margin)] margin: f64,
 ) -> PyResult<Option<(usize, usize)>> {
     guarded(|| {
         let states = states_from_array("states", states)?;
         require_non_negative("margin", margin).map_err(PyEncircleError)?;
-        let (speed, accel_max) = (params.0.speed, params.0.accel_max);
+        let (speed, accel_max) = (params.speed, params.accel_max);
         Ok(detached(py, move || {
             Ok(recoverable::unrecoverable_pair(
                 &states, speed, accel_max, margin,

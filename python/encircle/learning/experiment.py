@@ -411,16 +411,18 @@ class Experiment:
         p = self.ppo
         obs_dim = EnvBatch(1, self.env).obs_dim
         deepsets = p.encoder == "deepsets"
-        width = p.encoder_width if deepsets else None
+        width = p.width if deepsets else None
         parameters = network_parameters(obs_dim, 1, p.net_arch, width, shared=not deepsets)
         network = parameters * TRAINING_BYTES_PER_PARAMETER
-        rollout = self.rollout * (obs_dim + 1 + ROLLOUT_EXTRA_NUMBERS) * 4
+        # The largest stage's rollout buffer (a curriculum holds one stage's at a time).
+        samples = max(p.n_steps * self.slots_of(s) for s in self.stages)
+        rollout = samples * (obs_dim + 1 + ROLLOUT_EXTRA_NUMBERS) * 4
         # Actor and critic activations and their gradients, float32.
         minibatch = p.batch_size * (obs_dim + (width or 0) + 2 * sum(p.net_arch)) * 4 * 2
         check_memory(
             f"ppo.net_arch = {p.net_arch}, ppo.n_steps = {p.n_steps} and ppo.batch_size = "
             f"{p.batch_size}: the network ({parameters} parameters, {network} bytes to train), "
-            f"the rollout buffer of ppo.n_steps x slots = {self.rollout} samples ({rollout} "
+            f"the rollout buffer of ppo.n_steps x slots = {samples} samples ({rollout} "
             f"bytes) and a minibatch ({minibatch} bytes)",
             network + rollout + minibatch,
         )
