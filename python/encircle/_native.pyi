@@ -20,6 +20,7 @@ __all__ = [
     "nearest_colliding",
     "set_memory_limit",
     "simulate",
+    "unrecoverable_pair",
 ]
 
 __version__: str
