@@ -450,7 +450,7 @@ def test_d9_committed_policy_networks_match_the_count():
     from encircle.learning.experiment import network_parameters
     from encircle.learning.policy import load_policy
 
-    for name in ("residual-s0", "direct-s0", "swarm-s0"):
+    for name in ("residual-s0", "direct-s0", "swarm-deepsets-s0", "swarm-s0"):
         policy = load_policy(POLICY.parent / f"{name}.safetensors")
         arch = policy.meta["architecture"]
         encoder = arch.get("encoder")

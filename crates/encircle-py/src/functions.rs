@@ -111,11 +111,11 @@ pub fn unrecoverable_pair(
         let states = states_from_array("states", states)?;
         require_non_negative("margin", margin).map_err(PyEncircleError)?;
         let (speed, accel_max) = (params.speed, params.accel_max);
-        Ok(detached(py, move || {
+        detached(py, move || {
             Ok(recoverable::unrecoverable_pair(
                 &states, speed, accel_max, margin,
             ))
-        })?)
+        })
     })
 }
 
