@@ -7,14 +7,16 @@ timed per step, with the engine's grid neighbour search.
 Scaling rule (``scaled_scenario``): the desired radius grows with n so that the spacing on the
 circle stays that of 20 pursuers on r_d = 100 m (2 pi r_d / n = 31.4 m), r_d = 5 n [m]; the
 pursuers start in the annulus [r_d + 100, r_d + 600] m (the random-annulus scenario's
-[200, 700] m at r_d = 100). Episodes last ``--max-time`` (300 s: a longer circle takes longer
-to fill than the 120 s of the small swarms). The law's other parameters and the collision
-radius (5 m) are the defaults; a policy keeps the parameters of the law it was trained over,
-its r_d replaced. Each size runs with the safety filter off and with
-``--filter`` on, on the held-out seeds ``--seed``.. (one engine thread). Per cell it records
-the evaluation report (``encircle.learning.evaluation.report``), the wall time per physics step
-of one episode (simulation and policy together, one thread) and the process's peak resident
-memory after the cell. Written atomically as JSON, printed as a Markdown table.
+[200, 700] m at r_d = 100), at least ``--min-separation`` apart (30 m; without it a start of
+1000 pursuers almost always holds a pair that no controller can keep 5 m apart). Episodes
+last ``--max-time`` (300 s: a longer circle takes longer to fill than the 120 s of the small
+swarms). The law's other parameters and the collision radius (5 m) are the defaults; a policy
+keeps the parameters of the law it was trained over, its r_d replaced. Each size runs with the
+safety filter off and with ``--filter`` on, on the held-out seeds ``--seed``.. (one engine
+thread). Per cell it records the evaluation report (``encircle.learning.evaluation.report``),
+the wall time per physics step of one episode (simulation and policy together, one thread)
+and the process's peak resident memory after the cell. Written atomically as JSON, printed as
+a Markdown table.
 """
 
 from __future__ import annotations
@@ -36,13 +38,14 @@ from encircle.learning.evaluation import load_controller, report, run_episodes
 SPACING_PURSUERS, SPACING_RADIUS = 20, 100.0
 
 
-def scaled_scenario(n: int) -> encircle.Scenario:
-    """The random-annulus scenario with n pursuers, r_d = 5 n [m] and the annulus
-    [r_d + 100, r_d + 600] m."""
+def scaled_scenario(n: int, min_separation: float = 0.0) -> encircle.Scenario:
+    """The random-annulus scenario with n pursuers, r_d = 5 n [m], the annulus
+    [r_d + 100, r_d + 600] m and starts at least `min_separation` [m] apart."""
     radius = SPACING_RADIUS * n / SPACING_PURSUERS
     text = (
         f'name = "annulus-{n}"\n[params]\nradius = {radius}\n'
         f"[random_annulus]\nn = {n}\nrange = [{radius + 100.0}, {radius + 600.0}]\n"
+        f"min_separation = {min_separation}\n"
     )
     return encircle.Scenario.from_toml(text)
 
@@ -50,7 +53,7 @@ def scaled_scenario(n: int) -> encircle.Scenario:
 def cell(args: argparse.Namespace, n: int, kind: str, episodes: int, bar: tqdm) -> dict[str, Any]:
     spec, first = args.controller, args.seed
     controller = load_controller(spec)
-    scenario = scaled_scenario(n)
+    scenario = scaled_scenario(n, args.min_separation)
     # A policy keeps the law it was trained over (its params), on the scaled circle.
     trained = EnvConfig.from_dict(controller.env_config or {}).params
     params = (trained or scenario.params).replace(radius=scenario.params.radius)
@@ -106,6 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--filter", default="priority", help="the safety filter to compare")
     parser.add_argument("--seed", type=int, default=10000, help="first held-out seed")
     parser.add_argument("--max-time", type=float, default=300.0, help="episode length [s]")
+    parser.add_argument(
+        "--min-separation", type=float, default=30.0, help="closest start of two pursuers [m]"
+    )
     parser.add_argument("--out", type=Path, help="JSON file for the reports")
     args = parser.parse_args(argv)
     if len(args.episodes) != len(args.sizes):

@@ -7,8 +7,10 @@ safety filter off and, optionally, on.
         --out docs/results/swarm-generalisation.json
 
 Writes a JSON list of evaluation reports (``encircle.learning.evaluation.report`` plus the
-controller, n and filter) atomically and prints a Markdown table: collisions at 5 m, the
-enclosed fraction and the median time to enclose per (controller, n, filter). Episodes are the
+controller, n and filter) atomically and prints a Markdown table: collisions at 5 m (all, and
+from the starts not proven unrecoverable), the enclosed fraction and the median time to
+enclose per (controller, n, filter). With ``--from`` it prints the table of a JSON written
+before, without running anything. Episodes are the
 seeds ``--seed`` .. ``--seed + episodes - 1`` (held out from training, whose streams are
 ``(s, e)`` with s a training seed) on one engine thread; a progress bar counts episodes.
 """
@@ -47,20 +49,31 @@ def evaluate(args: argparse.Namespace) -> list[dict[str, Any]]:
     return reports
 
 
+def _label(spec: str) -> str:
+    """A law's name, or a policy file's folder and stem (`s0/policy`: runs keep one folder per
+    seed)."""
+    return spec if "/" not in spec else "/".join(Path(spec).with_suffix("").parts[-2:])
+
+
+def _recoverable(report: dict[str, Any]) -> str:
+    rec = report["recoverable"]
+    return f"{rec['collisions']}/{report['episodes'] - rec['unrecoverable_starts']}"
+
+
 def markdown(reports: list[dict[str, Any]]) -> str:
     rows = [
-        "| controller | n | filter | collisions | collision rate (95% CI) | enclosed | "
-        "median time to enclose [s] |",
-        "|---|---|---|---|---|---|---|",
+        "| controller | n | filter | collisions | collision rate (95% CI) | "
+        "from recoverable starts | enclosed | median time to enclose [s] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in reports:
         lo, hi = r["collision_rate_ci95"]
         enclose = r["time_to_enclose"]
         median = "-" if enclose["median"] is None else f"{enclose['median']:.1f}"
         rows.append(
-            f"| {Path(r['spec']).stem if '/' in r['spec'] else r['spec']} | {r['n_pursuers']} | "
+            f"| {_label(r['spec'])} | {r['n_pursuers']} | "
             f"{r['safety_filter']} | {r['collisions']}/{r['episodes']} | "
-            f"{r['collision_rate']:.3f} [{lo:.3f}, {hi:.3f}] | "
+            f"{r['collision_rate']:.3f} [{lo:.3f}, {hi:.3f}] | {_recoverable(r)} | "
             f"{enclose['enclosed_fraction']:.2f} | {median} |"
         )
     return "\n".join(rows)
@@ -68,13 +81,21 @@ def markdown(reports: list[dict[str, Any]]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--controllers", nargs="+", required=True, help="law names or policies")
+    parser.add_argument(
+        "--controllers", nargs="+", help="law names or policies (needed unless --from)"
+    )
     parser.add_argument("--sizes", nargs="+", type=int, default=[3, 6, 12, 20, 40])
     parser.add_argument("--filters", nargs="+", default=["none"], help='"none" or filter kinds')
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=10000, help="first held-out seed")
     parser.add_argument("--out", type=Path, help="JSON file for the reports")
+    parser.add_argument("--from", dest="source", type=Path, help="print this JSON's table")
     args = parser.parse_args(argv)
+    if args.source is not None:
+        print(markdown(json.loads(args.source.read_text())))
+        return 0
+    if not args.controllers:
+        parser.error("give --controllers (or --from a JSON written before)")
     reports = evaluate(args)
     if args.out is not None:
         atomic.write_text(args.out, json.dumps(reports, indent=1) + "\n")

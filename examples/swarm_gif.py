@@ -32,7 +32,10 @@ def main(argv: list[str] | None = None) -> int:
     controller = load_controller(args.controller)
     keywords = dict(controller.env_config or {"control": "analytic", "law": controller.name})
     keywords.update(
-        n_pursuers=args.n_pursuers, safety_filter=args.safety_filter, on_collision="penalize"
+        n_pursuers=args.n_pursuers,
+        safety_filter=args.safety_filter,
+        on_collision="penalize",
+        metrics="full",
     )
     env = encircle_v1.parallel_env(render_mode="rgb_array", **keywords)
 

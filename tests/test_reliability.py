@@ -292,6 +292,21 @@ def test_d4_cli_seed_beyond_u64_is_a_usage_error(capsys: pytest.CaptureFixture[s
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
+# Limits the issue asked to state or close: EnvConfig TOML text has the bound of a scenario
+# file (it accepted 50 MB), and GuidanceParams pickle.
+def test_env_config_toml_text_is_bounded():
+    encircle.EnvConfig.from_toml("# " + "x" * 1000 + "\nmax_time = 60.0\n")
+    with pytest.raises(ResourceError, match="EnvConfig TOML text"):
+        encircle.EnvConfig.from_toml("# " + "x" * (1 << 20) + "\n")
+
+
+def test_guidance_params_pickle():
+    import pickle
+
+    params = encircle.GuidanceParams(k=3.0, avoidance=False)
+    assert pickle.loads(pickle.dumps(params)) == params
+
+
 # D5 and D15: actions converted with bare numpy.
 def test_d5_parallel_env_string_action():
     env = encircle.parallel_env()

@@ -631,8 +631,18 @@ impl EnvConfig {
     }
 
     /// Parses TOML text (unknown keys are errors, absent keys take their defaults) and
-    /// validates the result.
+    /// validates the result. The text is at most [`crate::limits::MAX_SCENARIO_FILE_BYTES`]
+    /// (1 MiB), as a scenario file: parsing holds several times the text in memory.
     pub fn from_toml(text: &str) -> Result<Self> {
+        let limit = crate::limits::MAX_SCENARIO_FILE_BYTES;
+        if text.len() as u64 > limit {
+            return Err(EncircleError::TooLarge {
+                what: "EnvConfig TOML text".into(),
+                bytes: text.len() as u128,
+                limit,
+                hint: String::new(),
+            });
+        }
         let config: Self = toml::from_str(text).map_err(|e| EncircleError::ScenarioFile {
             path: "EnvConfig".into(),
             message: e.message().to_owned(),

@@ -8,8 +8,8 @@
 //!   or the environment variable `ENCIRCLE_MAX_BYTES` (a whole number of bytes, read once, at
 //!   the first check), or whatever [`set_memory_limit`] set last (`encircle.set_memory_limit`
 //!   in Python), which takes precedence over both.
-//! - **Scenario files** are at most [`MAX_SCENARIO_FILE_BYTES`] (1 MiB); parsing TOML holds
-//!   tens of times the file in memory.
+//! - **Scenario files** and `EnvConfig` TOML text are at most [`MAX_SCENARIO_FILE_BYTES`] (1 MiB);
+//!   parsing TOML holds tens of times the text in memory.
 //! - **Threads**: at most [`MAX_THREADS`] (1024) worker threads per batch.
 //! - **Work per call** of the RL layer ([`crate::env::EnvBatch`]): at most [`MAX_SUBSTEPS`]
 //!   physics steps per decision and [`MAX_PURSUERS`] pursuers per environment, so that every

@@ -235,6 +235,7 @@ def plot(matrix: dict[str, Any], path: Any, *, largest: float) -> None:
     axes[1].set_ylabel("enclosed fraction")
     for ax in axes:
         ax.set_xscale("log")
+        ax.minorticks_off()  # the log axis' own labels (4 x 10^0, ...) would crowd the sizes
         ax.set_xticks(matrix["sizes"], [str(n) for n in matrix["sizes"]])
         ax.set_xlabel("pursuers n")
         ax.set_ylim(-0.02, 1.02)
