@@ -32,7 +32,8 @@ from tqdm import tqdm
 
 import encircle
 from encircle import EnvConfig, atomic
-from encircle.learning.evaluation import load_controller, report, run_episodes
+from encircle.learning.evaluation import load_controller, recoverable_cell, report, run_episodes
+from encircle.tables import cell, markdown_table
 
 #: Spacing on the circle kept as n grows [m]: 20 pursuers on r_d = 100 m.
 SPACING_PURSUERS, SPACING_RADIUS = 20, 100.0
@@ -50,7 +51,9 @@ def scaled_scenario(n: int, min_separation: float = 0.0) -> encircle.Scenario:
     return encircle.Scenario.from_toml(text)
 
 
-def cell(args: argparse.Namespace, n: int, kind: str, episodes: int, bar: tqdm) -> dict[str, Any]:
+def run_cell(
+    args: argparse.Namespace, n: int, kind: str, episodes: int, bar: tqdm
+) -> dict[str, Any]:
     spec, first = args.controller, args.seed
     controller = load_controller(spec)
     scenario = scaled_scenario(n, args.min_separation)
@@ -83,22 +86,25 @@ def cell(args: argparse.Namespace, n: int, kind: str, episodes: int, bar: tqdm) 
 
 
 def markdown(reports: list[dict[str, Any]]) -> str:
-    rows = [
-        "| n | r_d [m] | filter | collisions | from recoverable starts | enclosed | "
-        "median time to enclose [s] | time per physics step [ms] | peak memory [MiB] |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
+    heads = ["n", "r_d [m]", "filter", "collisions", "from recoverable starts", "enclosed"]
+    heads += ["median time to enclose [s]", "time per physics step [ms]", "peak memory [MiB]"]
+    rows = []
     for r in reports:
-        tte, rec = r["time_to_enclose"], r["recoverable"]
-        median = "-" if tte["median"] is None else f"{tte['median']:.1f}"
-        kept = r["episodes"] - rec["unrecoverable_starts"]
+        tte = r["time_to_enclose"]
         rows.append(
-            f"| {r['n_pursuers']} | {r['desired_radius']:g} | {r['safety_filter']} | "
-            f"{r['collisions']}/{r['episodes']} | {rec['collisions']}/{kept} | "
-            f"{tte['enclosed_fraction']:.2f} | {median} | "
-            f"{1000 * r['seconds_per_physics_step']:.2f} | {r['peak_rss_mib']:.0f} |"
+            [
+                str(r["n_pursuers"]),
+                f"{r['desired_radius']:g}",
+                r["safety_filter"],
+                f"{r['collisions']}/{r['episodes']}",
+                recoverable_cell(r),
+                f"{tte['enclosed_fraction']:.2f}",
+                cell(tte["median"], ".1f"),
+                f"{1000 * r['seconds_per_physics_step']:.2f}",
+                f"{r['peak_rss_mib']:.0f}",
+            ]
         )
-    return "\n".join(rows)
+    return markdown_table(heads, rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -121,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     with tqdm(total=total, unit="episode") as bar:
         for n, episodes in zip(args.sizes, args.episodes, strict=True):
             for kind in ("none", args.filter):
-                reports.append(cell(args, n, kind, episodes, bar))
+                reports.append(run_cell(args, n, kind, episodes, bar))
     if args.out is not None:
         atomic.write_text(args.out, json.dumps(reports, indent=1) + "\n")
     print(markdown(reports))

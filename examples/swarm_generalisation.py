@@ -25,7 +25,8 @@ from typing import Any
 from tqdm import tqdm
 
 from encircle import atomic
-from encircle.learning.evaluation import load_controller, report, run_episodes
+from encircle.learning.evaluation import load_controller, recoverable_cell, report, run_episodes
+from encircle.tables import cell, markdown_table
 
 
 def evaluate(args: argparse.Namespace) -> list[dict[str, Any]]:
@@ -55,28 +56,26 @@ def _label(spec: str) -> str:
     return spec if "/" not in spec else "/".join(Path(spec).with_suffix("").parts[-2:])
 
 
-def _recoverable(report: dict[str, Any]) -> str:
-    rec = report["recoverable"]
-    return f"{rec['collisions']}/{report['episodes'] - rec['unrecoverable_starts']}"
-
-
 def markdown(reports: list[dict[str, Any]]) -> str:
-    rows = [
-        "| controller | n | filter | collisions | collision rate (95% CI) | "
-        "from recoverable starts | enclosed | median time to enclose [s] |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
+    heads = ["controller", "n", "filter", "collisions", "collision rate (95% CI)"]
+    heads += ["from recoverable starts", "enclosed", "median time to enclose [s]"]
+    rows = []
     for r in reports:
         lo, hi = r["collision_rate_ci95"]
         enclose = r["time_to_enclose"]
-        median = "-" if enclose["median"] is None else f"{enclose['median']:.1f}"
         rows.append(
-            f"| {_label(r['spec'])} | {r['n_pursuers']} | "
-            f"{r['safety_filter']} | {r['collisions']}/{r['episodes']} | "
-            f"{r['collision_rate']:.3f} [{lo:.3f}, {hi:.3f}] | {_recoverable(r)} | "
-            f"{enclose['enclosed_fraction']:.2f} | {median} |"
+            [
+                _label(r["spec"]),
+                str(r["n_pursuers"]),
+                r["safety_filter"],
+                f"{r['collisions']}/{r['episodes']}",
+                f"{r['collision_rate']:.3f} [{lo:.3f}, {hi:.3f}]",
+                recoverable_cell(r),
+                f"{enclose['enclosed_fraction']:.2f}",
+                cell(enclose["median"], ".1f"),
+            ]
         )
-    return "\n".join(rows)
+    return markdown_table(heads, rows)
 
 
 def main(argv: list[str] | None = None) -> int:

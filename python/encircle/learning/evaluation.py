@@ -50,6 +50,7 @@ __all__ = [
     "Controller",
     "EpisodeRecord",
     "load_controller",
+    "recoverable_cell",
     "report",
     "report_markdown",
     "run_episodes",
@@ -352,7 +353,7 @@ def report_markdown(reports: Sequence[dict[str, Any]]) -> str:
         median_tte = "-" if tte["median"] is None else f"{tte['median']:.1f}"
         rows.append(
             f"| {r['controller']} | {r['episodes']} | {r['collision_rate']:.3f} "
-            f"[{lo:.3f}, {hi:.3f}] | {_recoverable_cell(r)} | {r['success_rate']:.3f} | "
+            f"[{lo:.3f}, {hi:.3f}] | {recoverable_cell(r)} | {r['success_rate']:.3f} | "
             f"{_m(sep['p5'])} / "
             f"{_m(sep['median'])} | {median_tte} ({tte['enclosed_fraction']:.2f}) | "
             f"{r['effort_excess']:.0f} | {r['saturation_fraction']:.3f} | "
@@ -362,7 +363,7 @@ def report_markdown(reports: Sequence[dict[str, Any]]) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _recoverable_cell(report: dict[str, Any]) -> str:
+def recoverable_cell(report: dict[str, Any]) -> str:
     """Collisions over the starts not proven unrecoverable, e.g. ``2/498``."""
     r = report.get("recoverable")
     if r is None:
