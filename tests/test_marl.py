@@ -231,6 +231,25 @@ def test_each_benchmarl_task_makes_its_env(name) -> None:
         task.get_env_fun(num_envs=2, continuous_actions=False, seed=0, device="cpu")
 
 
+def test_a_task_keyword_sets_direct_control() -> None:
+    """examples/marl/compare.py's direct mode: the task's ``control`` keyword reaches the env,
+    whose actions are then the control itself (not a residual over the law)."""
+    pytest.importorskip("benchmarl")
+    from encircle.marl.benchmarl_task import EncircleTask
+
+    envs = {}
+    for mode in ("residual", "direct"):
+        task = EncircleTask.RANDOM_ANNULUS_6.get_from_yaml()
+        task.config["control"] = mode
+        envs[mode] = task.get_env_fun(num_envs=2, continuous_actions=True, seed=0, device="cpu")()
+        assert envs[mode].config.control == mode
+    check_env_specs(envs["direct"])
+    # The same zero actions: the law's control under residual, none under direct control.
+    residual, direct = (step_zeros(envs[mode], 8)[-1] for mode in ("residual", "direct"))
+    key = ("next", GROUP, "observation")
+    assert not torch.equal(residual[key], direct[key])
+
+
 @pytest.mark.filterwarnings("ignore:SyncDataCollector has been deprecated:DeprecationWarning")
 @pytest.mark.parametrize("algorithm", ["MappoConfig", "IppoConfig", "MasacConfig"])
 def test_a_tiny_benchmarl_run_logs_the_episode_metrics(tmp_path, algorithm) -> None:
