@@ -23,7 +23,8 @@ policy runs in the environment it was trained in (its own config). The learning 
 is BenchMARL's CSV log of ``collection/encircle/collision_rate`` (the episodes that finished
 in each collection, under the stochastic training policy). Prints the markdown table of
 ``docs/marl.md``; writes the reports, the curves and the wall clocks to ``--out`` after every
-run, so an interrupted comparison keeps what finished.
+run, so an interrupted comparison keeps what finished; ``--report-only`` reprints the tables
+and redraws the figure from ``--out``.
 """
 
 from __future__ import annotations
@@ -127,6 +128,25 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
     return seed_statistics(scores)
 
 
+def seeds_markdown(stats: dict[str, dict[str, float]]) -> str:
+    """The across-seed table of :func:`summary`: one row per algorithm and mode."""
+    rows = [
+        "| algorithm | control | seeds | collision rate, mean [95% CI] "
+        "| success rate, mean [95% CI] |",
+        "|---|---|---:|---|---|",
+    ]
+    for key, c in stats.items():
+        if key.endswith(" collision_rate"):
+            algorithm, mode, _ = key.split()
+            s = stats[f"{algorithm} {mode} success_rate"]
+            rows.append(
+                f"| {algorithm} | {mode} | {c['seeds']} "
+                f"| {c['mean']:.3f} [{c['mean_lo']:.3f}, {c['mean_hi']:.3f}] "
+                f"| {s['mean']:.3f} [{s['mean_lo']:.3f}, {s['mean_hi']:.3f}] |"
+            )
+    return "\n".join(rows)
+
+
 def plot(runs: list[dict[str, Any]], path: Path) -> None:
     """The learning curves: one colour per algorithm and mode, each seed a thin line, the mean
     over seeds a thick one."""
@@ -170,11 +190,18 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--sb3", nargs="*", default=[], help="encircle train policies")
     parser.add_argument("--out", type=Path)
     parser.add_argument("--figure", type=Path)
+    parser.add_argument(
+        "--report-only", action="store_true", help="print the tables and draw the figure of --out"
+    )
     return parser.parse_args()
 
 
 def main() -> None:
     args = parse()
+    if args.report_only:
+        saved = json.loads(args.out.read_text())
+        show(args, saved["baselines"], saved["runs"])
+        return
     torch.set_num_threads(1)
     seeds = list(range(args.first_seed, args.first_seed + args.episodes))
     baselines = [evaluate(Controller(law), seeds) for law in ("sliding-mode", "no-avoidance")]
@@ -201,7 +228,16 @@ def main() -> None:
                     )
                 print(f"{name}: {decisions:,} decisions in {wall:.0f} s", flush=True)
                 write(args, baselines, runs)
+    show(args, baselines, runs)
+
+
+def show(args: argparse.Namespace, baselines: list[Any], runs: list[dict[str, Any]]) -> None:
+    """Prints the per-policy and the across-seed tables; draws the figure."""
     print(report_markdown(baselines + [run["report"] for run in runs]))
+    print()
+    print(seeds_markdown(summary(runs)))
+    if args.figure is not None:
+        plot(runs, args.figure)
 
 
 def write(args: argparse.Namespace, baselines: list[Any], runs: list[dict[str, Any]]) -> None:
@@ -209,8 +245,6 @@ def write(args: argparse.Namespace, baselines: list[Any], runs: list[dict[str, A
         out = {"command": vars(args), "baselines": baselines, "runs": runs}
         out["across_seeds"] = summary(runs)
         args.out.write_text(json.dumps(out, indent=1, default=str) + "\n")
-    if args.figure is not None:
-        plot(runs, args.figure)
 
 
 if __name__ == "__main__":
