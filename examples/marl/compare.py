@@ -37,6 +37,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from benchmarl.algorithms import IppoConfig, MappoConfig, MasacConfig
 from benchmarl.experiment import Experiment, ExperimentConfig
@@ -148,8 +149,9 @@ def seeds_markdown(stats: dict[str, dict[str, float]]) -> str:
 
 
 def plot(runs: list[dict[str, Any]], path: Path) -> None:
-    """The learning curves: one colour per algorithm and mode, each seed a thin line, the mean
-    over seeds a thick one."""
+    """The learning curves: one colour per algorithm, solid residual, dashed direct; each seed
+    a thin line, the mean over seeds (each interpolated between its logged collections) a thick
+    one."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -159,14 +161,18 @@ def plot(runs: list[dict[str, Any]], path: Path) -> None:
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for run in runs:
         groups.setdefault((run["algorithm"], run["mode"]), []).append(run["curve"])
-    for index, ((algorithm, mode), curves) in enumerate(sorted(groups.items())):
-        colour = f"C{index}"
+    for (algorithm, mode), curves in sorted(groups.items()):
+        colour, style = f"C{list(ALGORITHMS).index(algorithm)}", "-" if mode == MODES[0] else "--"
         for c in curves:
-            ax.plot(c["decisions"], c["collision_rate"], color=colour, lw=0.6, alpha=0.4)
-        steps = min(len(c["decisions"]) for c in curves)
-        mean = [sum(c["collision_rate"][i] for c in curves) / len(curves) for i in range(steps)]
+            ax.plot(c["decisions"], c["collision_rate"], color=colour, ls=style, lw=0.6, alpha=0.4)
+        # Seeds log at different collections: the mean of their interpolations on a grid.
+        logged = [c for c in curves if c["decisions"]]
+        if not logged:
+            continue
+        grid = np.unique(np.concatenate([c["decisions"] for c in logged]))
+        mean = np.mean([np.interp(grid, c["decisions"], c["collision_rate"]) for c in logged], 0)
         label = f"{algorithm} {mode} ({len(curves)} seeds)"
-        ax.plot(curves[0]["decisions"][:steps], mean, color=colour, lw=2, label=label)
+        ax.plot(grid, mean, color=colour, ls=style, lw=2, label=label)
     ax.set_xlabel("pursuer-decisions collected")
     ax.set_ylabel("collision rate of the episodes finished in a collection")
     ax.set_ylim(0, 1)
