@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n-pursuers", type=int, default=40)
     parser.add_argument("--safety-filter", default="none")
     parser.add_argument("--seed", type=int, default=10000)
-    parser.add_argument("--max-time", type=float, default=120.0, help="episode length [s]")
+    parser.add_argument("--max-time", type=float, help="episode length [s] (the policy's own)")
     parser.add_argument("--out", type=Path, required=True, help=".gif or .mp4")
     args = parser.parse_args(argv)
     controller = load_controller(args.controller)
@@ -37,8 +37,9 @@ def main(argv: list[str] | None = None) -> int:
         safety_filter=args.safety_filter,
         on_collision="penalize",
         metrics="full",
-        max_time=args.max_time,
     )
+    if args.max_time is not None:
+        keywords["max_time"] = args.max_time
     env = encircle_v1.parallel_env(render_mode="rgb_array", **keywords)
 
     def act(agent: str, observation: np.ndarray) -> np.ndarray:
