@@ -31,14 +31,12 @@ from encircle.tables import markdown_table
 
 __all__ = ["cell_config", "cell_key", "cell_result", "cells", "plot", "summarize", "tables"]
 
-#: The filter value that switches the safety filter off.
-OFF = "none"
 
-
-def cells(n_pursuers: Sequence[int], safety_filters: Sequence[str]) -> list[tuple[int, str]]:
-    """The (test size, filter) pairs of the matrix, sizes outermost; none without sizes."""
-    filters = list(safety_filters) or [None]
-    return [(n, f) for n in n_pursuers for f in filters]  # type: ignore[misc]
+def cells(n_pursuers: Sequence[int], safety_filters: Sequence[str]) -> list[tuple[int, str | None]]:
+    """The (test size, filter) pairs of the matrix, sizes outermost (filter None: the base
+    experiment's own); none without sizes."""
+    filters: list[str | None] = list(safety_filters) or [None]
+    return [(n, f) for n in n_pursuers for f in filters]
 
 
 def cell_key(n: int, safety_filter: str | None) -> str:
@@ -72,18 +70,18 @@ def _scores(cell: dict[str, Any], largest: str) -> tuple[float, float]:
 
 
 def summarize(
-    plan: dict[str, Any], baselines: dict[str, Any], trials: list[dict[str, Any]]
+    plan: dict[str, Any], baselines: dict[str, Any], trials: list[dict[str, Any]], largest: str
 ) -> dict[str, Any]:
     """The matrix's numbers: ``{"sizes", "rows"}``, one row per (variant, policy, filter) and
     per (baseline, filter), each with per test size the statistics across seeds of the
-    collision rate and the enclosed fraction (see the module docs). Empty without a matrix."""
+    collision rate at the radius key `largest` (e.g. ``5m``) and the enclosed fraction (see
+    the module docs). Empty without a matrix."""
     from encircle.learning import aggregate
 
     heldout = plan["heldout"]
     sizes = list(heldout.get("n_pursuers", []))
     if not sizes:
         return {}
-    largest = f"{max(heldout['radii']):g}m"
     reps = plan["bootstrap_reps"]
     rows = []
     for n_cell, f in cells(sizes, heldout.get("safety_filters", [])):

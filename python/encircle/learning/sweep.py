@@ -734,8 +734,8 @@ def write_report(out: str | Path) -> list[Path]:
         lines += [f"**Missing trials** (failed or not run): {', '.join(missing)}.", ""]
     lines += ["![performance profile of the minimum separation](profile.png)", ""]
     written = _write_profile(out, plan, baselines, trials)
-    generalisation = matrix.summarize(plan, baselines, trials)
     largest = max(plan["heldout"]["radii"])
+    generalisation = matrix.summarize(plan, baselines, trials, _radius_key(largest))
     lines += matrix.tables(generalisation, largest)
     if generalisation:
         with atomic.replacing(out / "matrix.png") as temp:
