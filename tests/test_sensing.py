@@ -173,7 +173,8 @@ def scenario_with(table: str, key: str, value: object) -> encircle.Scenario:
 
 def test_scenario_tables_act_as_the_keywords():
     """A `[sensing]` or `[actuator]` table in a scenario file does what the keyword does, in
-    the RL env and in `Scenario.run`; giving both is refused, naming the keyword."""
+    the RL env and in `Scenario.run`; a keyword given too replaces the table (the one rule of
+    the world's features)."""
     assert set(TABLES) == set(ON)
     annulus = encircle.Scenario("random-annulus").with_n_pursuers(EPISODE["n_pursuers"])
     assert annulus.sensing == {"range_std": 0.0, "bearing_std": 0.0, "dropout": 0.0, "delay": 0}
@@ -195,10 +196,19 @@ def test_scenario_tables_act_as_the_keywords():
             traj.states, annulus.run(duration=30.0, seed=SEED, **{name: value}).states
         )
         assert not np.array_equal(traj.states, annulus.run(duration=30.0, seed=SEED).states)
-        with pytest.raises(encircle.ConfigError, match=rf"`{name}`.*`\[{table}\]` table"):
-            BatchEnv(1, scenario=scenario, **{name: value})
-        with pytest.raises(encircle.ConfigError, match=rf"`{name}`.*`\[{table}\]` table"):
-            scenario.run(duration=1.0, **{name: value})
+        # The one rule of the world's features: what the keyword sets replaces the table.
+        other = {name: 2 * value}
+        replaced = BatchEnv(1, scenario=scenario, **other)
+        alone = BatchEnv(1, scenario=annulus, **other)
+        for e in (replaced, alone):
+            e.reset(seed=SEED)
+        for _ in range(10):
+            zeros = np.zeros((1, env.n_pursuers))
+            assert np.array_equal(replaced.step(zeros)[0], alone.step(zeros)[0]), name
+        np.testing.assert_array_equal(
+            scenario.run(duration=5.0, seed=SEED, **other).states,
+            annulus.run(duration=5.0, seed=SEED, **other).states,
+        )
     # The other kind of perturbation combines.
     lagged = scenario_with("actuator", "tau", 0.2)
     BatchEnv(1, scenario=lagged, sensing_delay=5).reset(seed=0)

@@ -17,7 +17,7 @@
 
 use std::hint::black_box;
 
-use encircle_core::batch::{BatchConfig, BatchSim};
+use encircle_core::batch::BatchSim;
 use encircle_core::config::{ControlSpec, EnvConfig, MetricsMode, RunOptions};
 use encircle_core::control::ControlMode;
 use encircle_core::env::{EnvBatch, OutputBuffers};
@@ -53,11 +53,10 @@ fn annulus(n: usize) -> Scenario {
 /// `BatchSim::step(None, 1)` under the analytic law: the engine's physics and metrics.
 fn batch_step(envs: usize, n: usize) -> u64 {
     let scenario = annulus(n);
-    let config = BatchConfig {
-        threads: 1,
-        ..BatchConfig::analytic(envs, n, GuidanceParams::default())
-    };
-    let mut sim = BatchSim::new(config).expect("a valid batch");
+    let settings = EnvConfig::analytic(n, GuidanceParams::default())
+        .resolve_settings()
+        .expect("valid settings");
+    let mut sim = BatchSim::new(envs, settings, 1).expect("a valid batch");
     for e in 0..envs {
         sim.reset_env_from(e, &scenario).expect("a valid reset");
     }
@@ -84,7 +83,7 @@ fn env_step(envs: usize, n: usize, metrics: MetricsMode, decision_dt: f64) -> u6
         ..RunOptions::default()
     };
     let mut env = EnvBatch::new(envs, config, options).expect("a valid env");
-    let substeps = env.resolved().substeps as u64;
+    let substeps = env.episode().substeps as u64;
     let mut buffers = OutputBuffers::for_env(&env);
     env.reset(Some(0), &mut buffers.view()).expect("a reset");
     for _ in 0..WARM_UP_STEPS.div_ceil(substeps) {

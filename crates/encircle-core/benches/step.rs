@@ -33,7 +33,8 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, Throughput};
-use encircle_core::batch::{BatchConfig, BatchSim};
+use encircle_core::batch::BatchSim;
+use encircle_core::config::EnvConfig;
 use encircle_core::geometry::Relative;
 use encircle_core::guidance::{law_for, GuidanceParams};
 use encircle_core::kinematics::{advance, PursuerState, TargetState};
@@ -61,12 +62,11 @@ fn constant_density(n: usize) -> Scenario {
 
 fn batch(scenario: &Scenario, num_envs: usize, threads: usize, search: SearchMethod) -> BatchSim {
     let n = scenario.num_pursuers();
-    let config = BatchConfig {
-        threads,
-        search,
-        ..BatchConfig::analytic(num_envs, n, GuidanceParams::default())
-    };
-    let mut sim = BatchSim::new(config).unwrap();
+    let mut settings = EnvConfig::analytic(n, GuidanceParams::default())
+        .resolve_settings()
+        .unwrap();
+    settings.search = search;
+    let mut sim = BatchSim::new(num_envs, settings, threads).unwrap();
     reset_all(&mut sim, scenario);
     sim
 }

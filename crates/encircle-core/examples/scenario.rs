@@ -2,8 +2,10 @@
 //!
 //! `cargo run --release --example scenario -- paper-six [k] [boundary_layer]`
 
+use encircle_core::config::{ControlSpec, EnvConfig};
+use encircle_core::control::ControlMode;
 use encircle_core::scenario::Scenario;
-use encircle_core::trajectory::{simulate, SimOptions};
+use encircle_core::trajectory::simulate;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -15,15 +17,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         s.params.boundary_layer = phi.parse()?;
     }
     let steps = (s.duration / s.dt).round() as usize;
-    let traj = simulate(
-        &s.initial_states(0),
-        s.target,
-        s.params,
-        SimOptions {
-            dt: s.dt,
-            ..SimOptions::steps(steps)
-        },
-    )?;
+    let settings = EnvConfig {
+        scenario: s.clone(),
+        control: ControlSpec::All(ControlMode::Analytic),
+        ..EnvConfig::default()
+    }
+    .resolve_settings()?;
+    let traj = simulate(&settings, &s.initial_states(0), s.target, steps)?;
     println!("{}: {:#?}", s.name, traj.summary);
     Ok(())
 }

@@ -55,6 +55,28 @@ pub fn lag_step(a0: f64, command: f64, tau: f64, dt: f64) -> LagStep {
     }
 }
 
+/// The pursuers' actuator: a first-order lag of time constant `tau` on the lateral
+/// acceleration (a scenario file's `[actuator]` table).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Actuator {
+    /// Time constant of the lag [s], >= 0; 0 (the default) is the paper's instantaneous
+    /// actuator.
+    pub tau: f64,
+}
+
+impl Actuator {
+    /// Whether the actuator has no lag.
+    pub fn is_instant(&self) -> bool {
+        self.tau == 0.0
+    }
+
+    /// Checks the time constant (see [`validate_tau`]).
+    pub fn validate(&self) -> Result<()> {
+        validate_tau(self.tau)
+    }
+}
+
 /// Checks `actuator_tau` [s]: finite and >= 0.
 pub fn validate_tau(tau: f64) -> Result<()> {
     if tau.is_finite() && tau >= 0.0 {

@@ -23,14 +23,12 @@
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::actuator::{lag_step, validate_tau};
-use crate::config::{EnvConfig, MetricsMode};
-use crate::control::{check_actions, ControlMode, Residual};
-use crate::error::{require_len, require_positive, EncircleError, Result};
+use crate::actuator::lag_step;
+use crate::control::check_actions;
+use crate::error::{require_len, EncircleError, Result};
 use crate::geometry::{closest_approach, distance_squared, Relative};
 use crate::guidance::{Command, GuidanceLaw, GuidanceParams};
 use crate::kinematics::{advance, wrap_angle, PursuerState, TargetState};
-use crate::laws::LawKind;
 use crate::metrics::{summarize, AgentMetrics, AgentStep, EpisodeSummary, FilterStep};
 use crate::neighbours::{Candidates, NeighbourSearch, Positions, SearchMethod};
 use crate::obstacles::{DiscState, Obstacle, MAX_OBSTACLES};
@@ -38,134 +36,8 @@ use crate::safety::{filter, FilterOutcome, SafetyFilter};
 use crate::scenario::{env_rng, Scenario};
 use crate::schedule::{self, Schedule, ScheduleState};
 use crate::sensing::{sensing_rng, Perception, SensingConfig};
+use crate::settings::{MetricsMode, Settings};
 use crate::target_motion::{self, MotionState, Pursuers, TargetMotion};
-
-/// Configuration of a batch. Every field is checked by [`BatchSim::new`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct BatchConfig {
-    /// Number of environments E (>= 1).
-    pub num_envs: usize,
-    /// Guidance parameters, shared by every pursuer.
-    pub params: GuidanceParams,
-    /// The guidance law. Default [`LawKind::SlidingMode`].
-    pub law: LawKind,
-    /// Physics step [s].
-    pub dt: f64,
-    /// Control mode of each pursuer; its length is the number of pursuers n (>= 1).
-    pub control: Vec<ControlMode>,
-    /// How a residual action acts (scale [m/s^2] and base).
-    pub residual: Residual,
-    /// Pairs closer than this [m] collide.
-    pub collision_radius: f64,
-    /// |e_i| below this [m] counts as enclosed.
-    pub enclose_tolerance: f64,
-    /// The safety filter applied after the control mode, or `None` (the default of
-    /// [`EnvConfig`]).
-    pub safety: Option<SafetyFilter>,
-    /// Neighbour search. Default [`SearchMethod::Auto`].
-    pub search: SearchMethod,
-    /// Worker threads; 0 uses rayon's global pool (all cores). Default 0.
-    pub threads: usize,
-    /// Which per-pursuer metrics are kept. Default [`MetricsMode::Full`].
-    pub metrics: MetricsMode,
-    /// How the target moves; `None` (the default) at the velocity of the target given at each
-    /// reset. A scenario's own `target_motion` is not read here: [`crate::env::EnvBatch`] and
-    /// [`crate::trajectory::simulate`] pass it in.
-    pub target_motion: Option<TargetMotion>,
-    /// Whether the law knows the target's velocity (the target feed-forward of
-    /// [`crate::guidance`]). Default false: the paper's law.
-    pub target_feedforward: bool,
-    /// Pursuers joining and leaving mid-episode, or `None` (the default): every pursuer is
-    /// there from the start.
-    pub schedule: Option<Schedule>,
-    /// Sensing noise, dropout and delay ([`crate::sensing`]). Default exact.
-    pub sensing: SensingConfig,
-    /// Time constant of the actuator lag [s]; 0 (the default) is instantaneous
-    /// ([`crate::actuator`]).
-    pub actuator_tau: f64,
-}
-
-impl BatchConfig {
-    /// E environments of `n` pursuers under the analytic law with the given parameters and
-    /// the defaults of [`EnvConfig`] (dt of the built-in scenarios).
-    pub fn analytic(num_envs: usize, n: usize, params: GuidanceParams) -> Self {
-        let d = EnvConfig::default();
-        Self {
-            num_envs,
-            params,
-            law: d.law,
-            dt: d.scenario.dt,
-            control: vec![ControlMode::Analytic; n],
-            residual: Residual {
-                scale: d.residual_scale,
-                base: d.residual_base,
-            },
-            collision_radius: d.collision_radius,
-            enclose_tolerance: d.enclose_tolerance,
-            safety: None,
-            search: SearchMethod::Auto,
-            threads: 0,
-            metrics: d.metrics,
-            target_motion: None,
-            target_feedforward: d.target_feedforward,
-            schedule: None,
-            sensing: SensingConfig::default(),
-            actuator_tau: d.actuator_tau,
-        }
-    }
-
-    /// Pursuers present at the start of an episode: all but the schedule's joiners.
-    pub fn initial_pursuers(&self) -> usize {
-        self.schedule
-            .as_ref()
-            .map_or(self.num_pursuers(), |s| s.initial)
-    }
-
-    /// Number of pursuers per environment.
-    pub fn num_pursuers(&self) -> usize {
-        self.control.len()
-    }
-
-    fn validate(&self) -> Result<()> {
-        if self.num_envs == 0 {
-            return Err(EncircleError::invalid("num_envs", 0, "must be >= 1"));
-        }
-        if self.control.is_empty() {
-            return Err(EncircleError::invalid("n_pursuers", 0, "must be >= 1"));
-        }
-        if self.control.len() > u32::MAX as usize {
-            return Err(EncircleError::invalid(
-                "n_pursuers",
-                self.control.len(),
-                "must fit in 32 bits",
-            ));
-        }
-        self.params.validate()?;
-        require_positive("dt", self.dt)?;
-        require_positive("residual_scale", self.residual.scale)?;
-        require_positive("collision_radius", self.collision_radius)?;
-        require_positive("enclose_tolerance", self.enclose_tolerance)?;
-        if let Some(safety) = &self.safety {
-            safety.validate()?;
-        }
-        if let Some(motion) = &self.target_motion {
-            motion.validate()?;
-        }
-        crate::config::check_feedforward(self.target_feedforward, self.law)?;
-        if let Some(s) = &self.schedule {
-            if s.total != self.control.len() {
-                return Err(EncircleError::invalid(
-                    "schedule",
-                    s.total,
-                    &format!("pursuers in all, but control has {}", self.control.len()),
-                ));
-            }
-        }
-        self.sensing.validate()?;
-        validate_tau(self.actuator_tau)?;
-        Ok(())
-    }
-}
 
 /// One environment: the state of its pursuers and target, what the last step did, and its
 /// metrics. Fields are read through the accessors; [`BatchSim`] writes them.
@@ -239,23 +111,6 @@ pub struct World {
     /// joined during it).
     #[serde(skip)]
     entered_before: usize,
-}
-
-/// Per-step settings shared by all environments, copied out of the config once per call.
-#[derive(Clone, Copy)]
-pub(crate) struct StepSettings<'a> {
-    dt: f64,
-    control: &'a [ControlMode],
-    residual: Residual,
-    collision_radius: f64,
-    enclose_tolerance: f64,
-    safety: Option<SafetyFilter>,
-    cell: f64,
-    metrics: MetricsMode,
-    target_motion: Option<&'a TargetMotion>,
-    target_feedforward: bool,
-    schedule: Option<&'a Schedule>,
-    actuator_tau: f64,
 }
 
 /// What P_i perceives of P_j under perturbed sensing (NaN positions when it does not see it).
@@ -421,12 +276,12 @@ impl World {
         self.reset(
             &drawn[..initial],
             scenario.target,
-            stepper.set.target_motion,
+            stepper.set.scenario.features.target_motion.as_ref(),
             stepper.law.params(),
-            stepper.set.schedule,
+            stepper.set.schedule.as_ref(),
         );
         self.scratch = drawn;
-        self.evaluate(stepper.law, stepper.set);
+        self.evaluate(stepper);
     }
 
     /// Physics steps `steps` of a decision of `substeps` holding `actions`; after the last,
@@ -444,10 +299,10 @@ impl World {
             self.begin_advance();
         }
         for _ in steps.clone() {
-            self.physics_step(stepper.law, stepper.set, actions);
+            self.physics_step(stepper, actions);
         }
         if steps.end == substeps {
-            self.evaluate(stepper.law, stepper.set);
+            self.evaluate(stepper);
         }
     }
 
@@ -516,16 +371,10 @@ impl World {
     }
 
     /// `substeps` physics steps with `actions` (one per pursuer) held throughout.
-    fn advance(
-        &mut self,
-        law: &dyn GuidanceLaw,
-        set: StepSettings<'_>,
-        actions: &[f64],
-        substeps: usize,
-    ) {
+    fn advance(&mut self, stepper: &Stepper<'_>, actions: &[f64], substeps: usize) {
         self.begin_advance();
         for _ in 0..substeps {
-            self.physics_step(law, set, actions);
+            self.physics_step(stepper, actions);
         }
     }
 
@@ -590,8 +439,9 @@ impl World {
     }
 
     /// The law at the current state, without moving: fills `law_accel`, `sliding`, `nearest`.
-    fn evaluate(&mut self, law: &dyn GuidanceLaw, set: StepSettings<'_>) {
-        self.sense(law.params(), set.cell);
+    fn evaluate(&mut self, st: &Stepper<'_>) {
+        let (law, set) = (st.law, st.set);
+        self.sense(law.params(), st.cell);
         self.sensed = true;
         for i in 0..self.x.len() {
             let cmd = if self.active[i] {
@@ -608,29 +458,30 @@ impl World {
     /// One physics step, as named phases: sense, then per active pursuer command, control,
     /// filter, actuate, move and record, then the clock, the obstacle contacts, the target's
     /// move, the pair contacts, the schedule's events and the perception record.
-    fn physics_step(&mut self, law: &dyn GuidanceLaw, set: StepSettings<'_>, actions: &[f64]) {
+    fn physics_step(&mut self, st: &Stepper<'_>, actions: &[f64]) {
+        let (law, set) = (st.law, st.set);
         let p = law.params();
-        let reuse = self.sense_phase(p, set.cell);
+        let reuse = self.sense_phase(p, st.cell);
         let t_start = self.time;
         for i in 0..self.x.len() {
             if self.active[i] {
-                self.pursuer_phases(law, &set, actions[i], i, reuse, t_start);
+                self.pursuer_phases(law, set, actions[i], i, reuse, t_start);
             } else {
                 self.accel[i] = 0.0;
                 self.saturated[i] = false;
             }
         }
-        if let (Some(s), MetricsMode::Full) = (set.schedule, set.metrics) {
+        if let (Some(s), MetricsMode::Full) = (&set.schedule, set.metrics) {
             self.schedule
                 .observe_enclosure(s, t_start, &self.active, &self.metrics);
         }
         self.steps += 1;
         // A product, not a running sum: the clock must not drift over long episodes.
-        self.time = self.steps as f64 * set.dt;
+        self.time = self.steps as f64 * set.dt();
         self.obstacle_contacts(t_start, set.collision_radius);
-        self.target_phase(&set, p.speed);
-        self.pair_contacts(&set, t_start);
-        self.events_phase(&set);
+        self.target_phase(set, p.speed);
+        self.pair_contacts(set, st.cell, t_start);
+        self.events_phase(set);
         // What the step left, for the sensing delay: after the target and the schedule moved.
         if let Some(p) = &mut self.perception {
             p.record(&self.x, &self.y, &self.heading, self.target);
@@ -662,7 +513,7 @@ impl World {
     fn pursuer_phases(
         &mut self,
         law: &dyn GuidanceLaw,
-        set: &StepSettings<'_>,
+        set: &Settings,
         action: f64,
         i: usize,
         reuse: bool,
@@ -679,7 +530,7 @@ impl World {
         let filtered = set
             .safety
             .as_ref()
-            .map(|safety| self.filter_phase(safety, p, nominal, set.dt, i));
+            .map(|safety| self.filter_phase(safety, p, nominal, set.dt(), i));
         let accel = self.actuate_phase(i, filtered.map_or(nominal, |f| f.accel), set);
         self.law_accel[i] = cmd.accel;
         self.sliding[i] = cmd.sliding;
@@ -693,7 +544,7 @@ impl World {
             },
             p.speed,
             accel,
-            set.dt,
+            set.dt(),
         );
         (self.x[i], self.y[i], self.heading[i]) = (next.x, next.y, next.heading);
         if set.metrics == MetricsMode::Full {
@@ -711,9 +562,9 @@ impl World {
                 }),
             };
             let orbit = p.orbit_accel();
-            self.metrics[i].record(&step, set.dt, t_start, orbit, set.enclose_tolerance);
+            self.metrics[i].record(&step, set.dt(), t_start, orbit, set.enclose_tolerance);
         } else {
-            self.metrics[i].record_effort(accel, set.dt);
+            self.metrics[i].record_effort(accel, set.dt());
         }
     }
 
@@ -766,9 +617,10 @@ impl World {
 
     /// Actuate: pursuer i's applied acceleration [m/s^2] through the actuator lag, if any.
     #[inline]
-    fn actuate_phase(&mut self, i: usize, accel: f64, set: &StepSettings<'_>) -> f64 {
-        if set.actuator_tau > 0.0 {
-            let lag = lag_step(self.lagged[i], accel, set.actuator_tau, set.dt);
+    fn actuate_phase(&mut self, i: usize, accel: f64, set: &Settings) -> f64 {
+        let tau = set.scenario.features.actuator.tau;
+        if tau > 0.0 {
+            let lag = lag_step(self.lagged[i], accel, tau, set.dt());
             self.lagged[i] = lag.end;
             return lag.mean;
         }
@@ -778,13 +630,13 @@ impl World {
     /// The target moves; it reacts to the pursuers where they were at the start of the step,
     /// as they sensed it.
     #[inline]
-    fn target_phase(&mut self, set: &StepSettings<'_>, speed: f64) {
+    fn target_phase(&mut self, set: &Settings, speed: f64) {
         target_motion::step(
-            set.target_motion,
+            set.scenario.features.target_motion.as_ref(),
             &mut self.motion,
             &mut self.target,
             speed,
-            set.dt,
+            set.dt(),
             self.time,
             Pursuers {
                 x: &self.prev_x,
@@ -797,12 +649,12 @@ impl World {
     /// Contacts: the closest approach of every nearby pair in the step that started at
     /// `t_start` [s]. Pairs found from the start-of-step grid: a pair that comes within the
     /// collision radius during the step started within collision_radius + 2 v dt, which a
-    /// cell covers (`search_cell`), so no such pair is missed. Pairs that start farther apart
+    /// cell [m] covers ([`Settings::search_cell`]), so no such pair is missed. Pairs that start farther apart
     /// than a cell are skipped, by brute force as by the grid: distances are exact below
     /// cell - 2 v dt, and a pursuer that nobody approached keeps +inf.
     #[inline]
-    fn pair_contacts(&mut self, set: &StepSettings<'_>, t_start: f64) {
-        let reach_sq = set.cell * set.cell;
+    fn pair_contacts(&mut self, set: &Settings, cell: f64, t_start: f64) {
+        let reach_sq = cell * cell;
         let pos = Positions {
             x: &self.prev_x,
             y: &self.prev_y,
@@ -834,8 +686,8 @@ impl World {
     /// Events: the clock has reached the next step's start, so the schedule's events due
     /// then act (pursuers join and leave).
     #[inline]
-    fn events_phase(&mut self, set: &StepSettings<'_>) {
-        if let Some(s) = set.schedule {
+    fn events_phase(&mut self, set: &Settings) {
+        if let Some(s) = &set.schedule {
             let pursuers = schedule::Pursuers {
                 x: &mut self.x,
                 y: &mut self.y,
@@ -1046,64 +898,52 @@ impl World {
 /// E environments stepped together.
 #[derive(Debug)]
 pub struct BatchSim {
-    config: BatchConfig,
+    settings: Settings,
+    /// Worker threads; 0 uses rayon's global pool.
+    threads: usize,
     law: Box<dyn GuidanceLaw>,
     worlds: Vec<World>,
     pool: Option<rayon::ThreadPool>,
     /// The actions of analytic-only batches stepped with `None`.
     zeros: Vec<f64>,
-    /// Width of the neighbour-search cells [m], see [`search_cell`].
+    /// Width of the neighbour-search cells [m], see [`Settings::search_cell`].
     cell: f64,
 }
 
-/// The width [m] of the neighbour-search cells: wide enough for every query, the sensing
-/// range r_s for Algorithm 1 and the observations, collision_radius + 2 v dt for the
-/// closest-approach pass (two pursuers close by at most 2 v dt in one step), and the safety
-/// filter's range when it is on.
-pub fn search_cell(
-    params: &GuidanceParams,
-    collision_radius: f64,
-    dt: f64,
-    safety: Option<&SafetyFilter>,
-) -> f64 {
-    params
-        .sensing_range
-        .max(collision_radius + 2.0 * params.speed * dt)
-        .max(safety.map_or(0.0, |s| s.sensing_range))
-}
-
 impl BatchSim {
-    /// Validates `config` and allocates every buffer. Environments start at the origin and must
-    /// be reset before they are stepped; their random streams are seeded with 0.
-    pub fn new(config: BatchConfig) -> Result<Self> {
-        config.validate()?;
-        crate::limits::check_batch(config.num_envs, config.num_pursuers(), config.threads)?;
-        let law = config.law.build(config.params)?;
-        let n = config.num_pursuers();
-        if !config.sensing.is_exact() {
+    /// `num_envs` (>= 1) environments stepping under `settings` on `threads` worker threads
+    /// (0: rayon's global pool); allocates every buffer, after checking its size.
+    /// Environments start at the origin and must be reset before they are stepped; their
+    /// random streams are seeded with 0.
+    pub fn new(num_envs: usize, settings: Settings, threads: usize) -> Result<Self> {
+        if num_envs == 0 {
+            return Err(EncircleError::invalid("num_envs", 0, "must be >= 1"));
+        }
+        let n = settings.num_pursuers();
+        crate::limits::check_batch(num_envs, n, threads)?;
+        let law = settings.law.build(*settings.params())?;
+        let features = &settings.scenario.features;
+        if !features.sensing.is_exact() {
             crate::limits::check_memory(
-                &format!(
-                    "the sensing state of {} environments of {n} pursuers",
-                    config.num_envs
-                ),
-                config
+                &format!("the sensing state of {num_envs} environments of {n} pursuers"),
+                features
                     .sensing
                     .bytes_per_world(n)
-                    .and_then(|b| b.checked_mul(config.num_envs as u128)),
+                    .and_then(|b| b.checked_mul(num_envs as u128)),
             )?;
         }
-        let worlds = (0..config.num_envs)
+        let worlds = (0..num_envs)
             .map(|e| {
                 World::new(
                     n,
-                    config.search,
+                    settings.search,
                     e as u64,
-                    &config.sensing,
-                    config.schedule.as_ref(),
+                    &features.sensing,
+                    settings.schedule.as_ref(),
                 )
             })
             .collect();
-        let pool = match config.threads {
+        let pool = match threads {
             0 => None,
             t => Some(
                 rayon::ThreadPoolBuilder::new()
@@ -1112,25 +952,20 @@ impl BatchSim {
                     .map_err(|e| EncircleError::invalid("threads", t, &e.to_string()))?,
             ),
         };
-        let cell = search_cell(
-            &config.params,
-            config.collision_radius,
-            config.dt,
-            config.safety.as_ref(),
-        );
         Ok(Self {
-            config,
+            cell: settings.search_cell(),
+            settings,
+            threads,
             law,
             worlds,
             pool,
             zeros: vec![0.0; n],
-            cell,
         })
     }
 
-    /// The configuration.
-    pub fn config(&self) -> &BatchConfig {
-        &self.config
+    /// The settings every environment steps under.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
     }
     /// Number of environments.
     pub fn num_envs(&self) -> usize {
@@ -1138,7 +973,7 @@ impl BatchSim {
     }
     /// Pursuers per environment.
     pub fn num_pursuers(&self) -> usize {
-        self.config.num_pursuers()
+        self.settings.num_pursuers()
     }
     /// Environment `e`.
     pub fn world(&self, e: usize) -> &World {
@@ -1177,10 +1012,10 @@ impl BatchSim {
             .map(|w| {
                 w.restored(
                     n,
-                    self.config.search,
+                    self.settings.search,
                     self.cell,
-                    self.config.schedule.as_ref(),
-                    &self.config.sensing,
+                    self.settings.schedule.as_ref(),
+                    &self.settings.scenario.features.sensing,
                 )
             })
             .collect()
@@ -1208,7 +1043,7 @@ impl BatchSim {
     }
 
     /// Starts a new episode in environment `e` from explicit states: n of them, or with a
-    /// schedule those present at the start ([`BatchConfig::initial_pursuers`]).
+    /// schedule those present at the start ([`Settings::initial_pursuers`]).
     pub fn reset_env(
         &mut self,
         e: usize,
@@ -1216,14 +1051,15 @@ impl BatchSim {
         target: TargetState,
     ) -> Result<()> {
         self.check_env(e)?;
-        let initial = self.config.initial_pursuers();
+        let initial = self.settings.initial_pursuers();
         require_len("states", states.len(), initial, &format!("({initial}, 3)"))?;
         for (k, s) in states.iter().enumerate() {
             crate::error::require_finite(&format!("states[{k}]"), &[s.x, s.y, s.heading])?;
         }
         crate::error::require_finite("target", &[target.x, target.y, target.vx, target.vy])?;
-        let (motion, p) = (self.config.target_motion.as_ref(), &self.config.params);
-        let schedule = self.config.schedule.as_ref();
+        let set = &self.settings;
+        let motion = set.scenario.features.target_motion.as_ref();
+        let (p, schedule) = (set.params(), set.schedule.as_ref());
         self.worlds[e].reset(states, target, motion, p, schedule);
         Ok(())
     }
@@ -1254,7 +1090,7 @@ impl BatchSim {
     /// Allocation-free: the states are drawn straight into the environment's buffers.
     pub fn reset_env_from(&mut self, e: usize, scenario: &Scenario) -> Result<()> {
         self.check_env(e)?;
-        let n = self.config.initial_pursuers();
+        let n = self.settings.initial_pursuers();
         if scenario.num_pursuers() != n {
             return Err(EncircleError::invalid(
                 "scenario",
@@ -1299,10 +1135,10 @@ impl BatchSim {
                     envs * n,
                     &format!("({envs}, {n})"),
                 )?;
-                check_actions(actions, &self.config.control, None)?;
+                check_actions(actions, &self.settings.control, None)?;
             }
             None => {
-                if let Some(i) = self.config.control.iter().position(|c| c.uses_action()) {
+                if let Some(i) = self.settings.control.iter().position(|c| c.uses_action()) {
                     return Err(EncircleError::invalid(
                         "actions",
                         "None",
@@ -1316,7 +1152,7 @@ impl BatchSim {
         let zeros = &stepper.zeros;
         let work = |(e, world): (usize, &mut World)| {
             let a = actions.map_or(&zeros[..], |all| &all[e * n..(e + 1) * n]);
-            world.advance(stepper.law, stepper.set, a, substeps);
+            world.advance(&stepper, a, substeps);
         };
         for_each_world(worlds, pool.filter(|_| parallel), work);
         Ok(())
@@ -1329,7 +1165,7 @@ impl BatchSim {
             self.worlds.len(),
             self.num_pursuers(),
             substeps,
-            self.config.threads,
+            self.threads,
         )
     }
 
@@ -1338,23 +1174,11 @@ impl BatchSim {
     pub(crate) fn split_mut(&mut self) -> (&mut [World], Stepper<'_>, Option<Pool<'_>>) {
         let stepper = Stepper {
             law: &*self.law,
-            set: StepSettings {
-                dt: self.config.dt,
-                control: &self.config.control,
-                residual: self.config.residual,
-                collision_radius: self.config.collision_radius,
-                enclose_tolerance: self.config.enclose_tolerance,
-                safety: self.config.safety,
-                cell: self.cell,
-                metrics: self.config.metrics,
-                target_motion: self.config.target_motion.as_ref(),
-                target_feedforward: self.config.target_feedforward,
-                schedule: self.config.schedule.as_ref(),
-                actuator_tau: self.config.actuator_tau,
-            },
+            set: &self.settings,
+            cell: self.cell,
             zeros: &self.zeros,
         };
-        let pool = match (self.config.threads, &self.pool) {
+        let pool = match (self.threads, &self.pool) {
             (1, _) => None,
             (_, Some(pool)) => Some(Pool::Own(pool)),
             (_, None) => Some(Pool::Global),
@@ -1374,7 +1198,7 @@ impl BatchSim {
         let parallel = self.parallel(1);
         let (worlds, stepper, pool) = self.split_mut();
         for_each_world(worlds, pool.filter(|_| parallel), |(_, world)| {
-            world.evaluate(stepper.law, stepper.set)
+            world.evaluate(&stepper)
         });
     }
 
@@ -1385,18 +1209,20 @@ impl BatchSim {
         let mut summary = summarize(
             &w.metrics[..w.schedule.entered()],
             w.time,
-            self.config.collision_radius,
-            self.config.enclose_tolerance,
+            self.settings.collision_radius,
+            self.settings.enclose_tolerance,
         );
         summary.reenclose_times = w.schedule.reenclose_times().to_vec();
         summary
     }
 }
 
-/// What stepping a world needs: the law and the per-step settings.
+/// What stepping a world needs: the law, the settings and the search cell.
 pub(crate) struct Stepper<'a> {
     pub(crate) law: &'a dyn GuidanceLaw,
-    pub(crate) set: StepSettings<'a>,
+    pub(crate) set: &'a Settings,
+    /// Width of the neighbour-search cells [m] ([`Settings::search_cell`]).
+    pub(crate) cell: f64,
     /// The actions of pursuers that take none.
     pub(crate) zeros: &'a [f64],
 }
@@ -1450,6 +1276,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::laws::LawKind;
 
     /// The perceived-geometry path with nothing perturbed (a perception forced onto worlds
     /// whose sensing is exact) gives the exact path's bits, for both kinds of law: the
@@ -1464,12 +1291,14 @@ mod tests {
             .unwrap();
         let n = scenario.num_pursuers();
         for law in [LawKind::SlidingMode, LawKind::CircularFormation] {
-            let config = BatchConfig {
+            let settings = crate::config::EnvConfig {
                 law,
-                ..BatchConfig::analytic(2, n, scenario.params)
-            };
-            let mut exact = BatchSim::new(config.clone()).unwrap();
-            let mut forced = BatchSim::new(config).unwrap();
+                ..crate::config::EnvConfig::analytic(n, scenario.params)
+            }
+            .resolve_settings()
+            .unwrap();
+            let mut exact = BatchSim::new(2, settings.clone(), 0).unwrap();
+            let mut forced = BatchSim::new(2, settings, 0).unwrap();
             for w in &mut forced.worlds {
                 w.perception = Some(Perception::new(
                     n,

@@ -13,52 +13,27 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::actuator::Actuator;
 use crate::choice::choice_enum;
+use crate::control::Residual;
 use crate::control::{ControlMode, ResidualBase};
 use crate::error::{require_positive, EncircleError, Result};
+use crate::features::Overrides;
 use crate::guidance::GuidanceParams;
 use crate::laws::LawKind;
+use crate::neighbours::SearchMethod;
 use crate::obstacles::ObstacleSpec;
 use crate::reward::RewardWeights;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
 use crate::schedule::{Event, Schedule};
 use crate::sensing::SensingConfig;
+pub use crate::settings::{CollisionPolicy, MetricsMode};
+use crate::settings::{Episode, Observation, Settings};
 use crate::target_motion::TargetMotion;
 
 /// Most neighbours an observation can list.
 pub const MAX_NEIGHBOURS: usize = 16;
-
-choice_enum! {
-    /// What happens to pursuers that collide.
-    #[derive(Default)]
-    pub enum CollisionPolicy as "on_collision" {
-        /// The colliding pursuers are terminated and leave the simulation; the others go on.
-        #[default]
-        Terminate = "terminate",
-        /// Any collision terminates every pursuer of the environment.
-        EndEpisode = "end",
-        /// Collisions are only penalised.
-        Penalize = "penalize",
-    }
-}
-
-choice_enum! {
-    /// Which per-pursuer metrics the engine keeps during an episode.
-    #[derive(Default)]
-    pub enum MetricsMode as "metrics" {
-        /// Everything an [`crate::metrics::EpisodeSummary`] reports: collisions and
-        /// separation, effort, saturation, repulsion, reversals, chattering, enclosing, the
-        /// safety filter's interventions. The default, and what evaluation and the CLI use.
-        #[default]
-        Full = "full",
-        /// Only what training needs: collisions (their times) and the closest approach of
-        /// every pair, which the step outputs and rewards carry anyway. The rest of the
-        /// per-step bookkeeping is skipped, so an episode summary cannot be asked for. The
-        /// default of `encircle train`.
-        Light = "light",
-    }
-}
 
 choice_enum! {
     /// When finished environments start their next episode.
@@ -432,44 +407,55 @@ pub fn group_fields(group: Group) -> impl Iterator<Item = &'static str> {
         .map(|f| f.name)
 }
 
-/// An [`EnvConfig`] with every derived quantity computed and checked.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Resolved {
-    /// The scenario with `n_pursuers`, `params` and `dt` applied: what actually runs.
-    pub scenario: Scenario,
-    /// Control mode of each pursuer (n entries).
-    pub control: Vec<ControlMode>,
-    /// Physics steps per decision (>= 1).
-    pub substeps: usize,
-    /// Decisions per episode before truncation (>= 1).
-    pub max_steps: u32,
-    /// The reward weights.
-    pub reward: RewardWeights,
-    /// The safety filter with every parameter resolved, or `None` when it is off.
-    pub safety: Option<SafetyFilter>,
-    /// The checked schedule of joining and leaving pursuers, or `None`.
-    pub schedule: Option<Schedule>,
-    /// The sensing perturbations: the `sensing_*` keywords or the scenario's `[sensing]` table.
-    pub sensing: SensingConfig,
-    /// Time constant of the actuator lag [s]: `actuator_tau` or the scenario's `[actuator]`.
-    pub actuator_tau: f64,
-}
-
-impl Resolved {
-    /// Number of pursuers n.
-    pub fn num_pursuers(&self) -> usize {
-        self.control.len()
-    }
-}
-
 impl EnvConfig {
-    /// Validates every field and computes what it implies; errors name the public keyword.
-    pub fn resolve(&self) -> Result<Resolved> {
+    /// `n` pursuers of the default scenario under the analytic law with `params`, every other
+    /// field its default: what the recorded runs and the law's own functions step.
+    pub fn analytic(n: usize, params: GuidanceParams) -> Self {
+        Self {
+            n_pursuers: Some(n),
+            params: Some(params),
+            control: ControlSpec::All(ControlMode::Analytic),
+            ..Self::default()
+        }
+    }
+
+    /// Validates every field and computes what it implies: the settings every step reads
+    /// and the episode's decisions. Errors name the public keyword.
+    pub fn resolve(&self) -> Result<(Settings, Episode)> {
+        let settings = self.resolve_settings()?;
+        if self.neighbours > MAX_NEIGHBOURS {
+            return Err(EncircleError::invalid(
+                "neighbours",
+                self.neighbours,
+                &format!("must be at most {MAX_NEIGHBOURS}"),
+            ));
+        }
+        let dt = settings.dt();
+        let (substeps, max_steps) = self.step_counts(dt)?;
+        crate::limits::check_decision(substeps, self.decision_dt, dt, settings.num_pursuers())?;
+        let episode = Episode {
+            substeps,
+            max_steps,
+            decision_time: substeps as f64 * dt,
+            reward: self.reward_weights(settings.params().sensing_range)?,
+            on_collision: self.on_collision,
+            observation: Observation {
+                neighbours: self.neighbours,
+                target_velocity: self.observe_target_velocity,
+            },
+        };
+        Ok((settings, episode))
+    }
+
+    /// Validates the fields a physics step reads and resolves them into [`Settings`]: what
+    /// [`EnvConfig::resolve`] does but for the decisions, rewards and observations, which a
+    /// recorded run does not take.
+    pub fn resolve_settings(&self) -> Result<Settings> {
         let scenario = self.resolved_scenario()?;
         // The events are checked against the episode's length, so that comes first.
         require_positive("max_time", self.max_time)?;
         let schedule = Schedule::resolve(
-            self.schedule.as_ref().unwrap_or(&scenario.schedule),
+            &scenario.features.schedule,
             scenario.num_pursuers(),
             scenario.dt,
             self.max_time,
@@ -483,37 +469,27 @@ impl EnvConfig {
         require_positive("residual_scale", self.residual_scale)?;
         require_positive("collision_radius", self.collision_radius)?;
         require_positive("enclose_tolerance", self.enclose_tolerance)?;
-        if self.neighbours > MAX_NEIGHBOURS {
-            return Err(EncircleError::invalid(
-                "neighbours",
-                self.neighbours,
-                &format!("must be at most {MAX_NEIGHBOURS}"),
-            ));
-        }
-        let (substeps, max_steps) = self.step_counts(scenario.dt)?;
-        crate::limits::check_decision(substeps, self.decision_dt, scenario.dt, n)?;
-        let sensing_range = scenario.params.sensing_range;
-        let reward = self.reward_weights(sensing_range)?;
-        let filter = self.filter_of(sensing_range)?;
-        let sensing = self.sensing();
-        sensing.validate()?;
-        crate::actuator::validate_tau(self.actuator_tau)?;
-        let (sensing, actuator_tau) = scenario.perturbations(sensing, self.actuator_tau)?;
-        Ok(Resolved {
+        let filter = self.filter_of(scenario.params.sensing_range)?;
+        Ok(Settings {
             scenario,
+            law: self.law,
             control,
-            substeps,
-            max_steps,
-            reward,
+            residual: Residual {
+                scale: self.residual_scale,
+                base: self.residual_base,
+            },
+            collision_radius: self.collision_radius,
+            enclose_tolerance: self.enclose_tolerance,
             safety: self.safety_filter.map(|_| filter),
+            search: SearchMethod::Auto,
+            metrics: self.metrics,
+            target_feedforward: self.target_feedforward,
             schedule,
-            sensing,
-            actuator_tau,
         })
     }
 
-    /// The scenario with this configuration's overrides (size, params, dt, target motion, the
-    /// law's parameters, obstacles) applied and checked.
+    /// The scenario with this configuration's overrides (size, params, dt, the world's
+    /// features, the law's parameters) applied and checked.
     fn resolved_scenario(&self) -> Result<Scenario> {
         let mut scenario = match self.n_pursuers {
             Some(0) => return Err(EncircleError::invalid("n_pursuers", 0, "must be >= 1")),
@@ -532,16 +508,27 @@ impl EnvConfig {
             require_positive("dt", dt)?;
             scenario.dt = dt;
         }
-        if let Some(motion) = &self.target_motion {
-            scenario = scenario.with_target_motion("target_motion", motion.clone())?;
-        }
+        scenario.features = scenario.features.overridden_by(self.overrides());
+        scenario.check_features()?;
         check_feedforward(self.target_feedforward, self.law)?;
         scenario.params = self.law.params(scenario.params)?;
-        if let Some(obstacles) = &self.obstacles {
-            obstacles.validate()?;
-            scenario.obstacles = Some(obstacles.clone());
-        }
         Ok(scenario)
+    }
+
+    /// The world features this configuration sets (see [`crate::features`]: each replaces
+    /// the scenario's).
+    fn overrides(&self) -> Overrides {
+        let sensing = self.sensing();
+        let actuator = Actuator {
+            tau: self.actuator_tau,
+        };
+        Overrides {
+            target_motion: self.target_motion.clone(),
+            obstacles: self.obstacles.clone(),
+            schedule: self.schedule.clone(),
+            sensing: (!sensing.is_exact()).then_some(sensing),
+            actuator: (!actuator.is_instant()).then_some(actuator),
+        }
     }
 
     /// The control mode of each of `n` pursuers.
@@ -764,8 +751,8 @@ mod tests {
 
     #[test]
     fn defaults_resolve() {
-        let r = EnvConfig::default().resolve().unwrap();
-        assert_eq!((r.substeps, r.max_steps, r.num_pursuers()), (25, 480, 6));
+        let (r, e) = EnvConfig::default().resolve().unwrap();
+        assert_eq!((e.substeps, e.max_steps, r.num_pursuers()), (25, 480, 6));
         assert_eq!(r.control, vec![ControlMode::Residual; 6]);
     }
 
@@ -780,9 +767,9 @@ mod tests {
             n_pursuers: Some(9),
             ..Default::default()
         };
-        let r = config.resolve().unwrap();
+        let (r, e) = config.resolve().unwrap();
         assert_eq!((r.scenario.params.k, r.scenario.dt), (5.0, 0.05));
-        assert_eq!((r.num_pursuers(), r.substeps), (9, 5));
+        assert_eq!((r.num_pursuers(), e.substeps), (9, 5));
     }
 
     #[test]
@@ -835,7 +822,7 @@ mod tests {
                 params,
                 ..Default::default()
             }
-            .resolve()
+            .resolve_settings()
             .unwrap()
             .scenario
             .params
@@ -891,13 +878,16 @@ mod tests {
 
     #[test]
     fn the_safety_filter_resolves_its_defaults_and_names() {
-        assert_eq!(EnvConfig::default().resolve().unwrap().safety, None);
+        assert_eq!(
+            EnvConfig::default().resolve_settings().unwrap().safety,
+            None
+        );
         let config = EnvConfig {
             safety_filter: Some(FilterKind::WorstCase),
             collision_radius: 3.0,
             ..Default::default()
         };
-        let safety = config.resolve().unwrap().safety.unwrap();
+        let safety = config.resolve_settings().unwrap().safety.unwrap();
         assert_eq!(
             (
                 safety.kind,

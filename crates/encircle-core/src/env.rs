@@ -43,17 +43,15 @@
 //! [`EnvBatch::restore`] puts a batch of the same configuration back into that state, so that
 //! it steps to the same bits as the original ([`snapshot`] says what is kept and checked).
 
-use crate::batch::{BatchConfig, BatchSim, World};
-use crate::config::{
-    AutoReset, CollisionPolicy, EnvConfig, MetricsMode, Resolved, RunOptions, MAX_NEIGHBOURS,
-};
-use crate::control::{check_actions, Residual};
+use crate::batch::{BatchSim, Stepper, World};
+use crate::config::{AutoReset, EnvConfig, RunOptions, MAX_NEIGHBOURS};
+use crate::control::check_actions;
 use crate::error::{require_len, EncircleError, Result};
 use crate::geometry::{angular_spacing, distance_squared, radial_separation};
 use crate::guidance::GuidanceParams;
 use crate::metrics::EpisodeSummary;
-use crate::neighbours::SearchMethod;
-use crate::reward::{DecisionOutcome, RewardWeights};
+use crate::reward::DecisionOutcome;
+use crate::settings::{CollisionPolicy, Episode, MetricsMode, Observation, Settings};
 use crate::trajectory::CHUNK_PURSUER_STEPS;
 
 pub mod snapshot;
@@ -226,6 +224,9 @@ struct Slot<'a> {
     final_obs: &'a mut [f32],
 }
 
+/// Physics steps of a decision, counted from its start.
+type Steps = std::ops::Range<usize>;
+
 /// Every environment's [`Slot`], in order: one zip over the world list and the flat
 /// buffers, written once for both the sequential iterators and rayon's (the method names
 /// are the only difference).
@@ -315,112 +316,70 @@ macro_rules! slots {
             )
     };
 }
-/// What a pass over the environments shares: the stepper and the episode's settings.
-struct Pass<'a> {
-    stepper: crate::batch::Stepper<'a>,
-    scenario: &'a crate::scenario::Scenario,
-    params: GuidanceParams,
-    weights: RewardWeights,
-    collision_radius: f64,
-    on_collision: CollisionPolicy,
-    observation: Observation,
-    substeps: usize,
-    max_steps: u32,
-    /// Length of a decision [s].
-    decision_time: f64,
-    autoreset: bool,
-    schedule: Option<&'a crate::schedule::Schedule>,
-}
-
-impl<'a> Pass<'a> {
-    fn new(
-        config: &'a EnvConfig,
-        resolved: &'a Resolved,
-        options: RunOptions,
-        stepper: crate::batch::Stepper<'a>,
-    ) -> Self {
-        Self {
-            autoreset: options.autoreset == AutoReset::SameStep,
-            stepper,
-            scenario: &resolved.scenario,
-            params: resolved.scenario.params,
-            weights: resolved.reward,
-            collision_radius: config.collision_radius,
-            on_collision: config.on_collision,
-            observation: Observation {
-                neighbours: config.neighbours,
-                target_velocity: config.observe_target_velocity,
-            },
-            substeps: resolved.substeps,
-            max_steps: resolved.max_steps,
-            decision_time: resolved.substeps as f64 * resolved.scenario.dt,
-            schedule: resolved.schedule.as_ref(),
-        }
-    }
-}
-
 impl Slot<'_> {
     /// A new episode from the world's random stream, with fresh observations.
-    fn begin_episode(self, pass: &Pass<'_>) {
-        self.world.restart(pass.scenario, &pass.stepper);
+    fn begin_episode(self, st: &Stepper<'_>, ep: &Episode) {
+        self.world.restart(&st.set.scenario, st);
         // The schedule's joiners are not in the episode until they join.
         self.alive.copy_from_slice(self.world.active());
         self.out_alive.copy_from_slice(self.alive);
         *self.elapsed = 0;
         *self.reset_done = true;
-        write_observations(self.world, &pass.params, pass.observation, self.obs);
+        write_observations(self.world, st.set.params(), ep.observation, self.obs);
         self.law_accel.copy_from_slice(self.world.law_accel());
     }
 
     /// Physics steps `steps` of one decision of this environment; after the last, rewards,
-    /// episode ends, observations, and with same-step autoreset the next episode's start.
-    fn decide(mut self, pass: &Pass<'_>, steps: std::ops::Range<usize>) {
+    /// episode ends, observations, and with same-step `autoreset` the next episode's start.
+    fn decide(mut self, st: &Stepper<'_>, ep: &Episode, autoreset: bool, steps: Steps) {
         if steps.start == 0 {
             for (before, m) in self.effort_before.iter_mut().zip(self.world.metrics()) {
                 *before = m.effort_l2;
             }
         }
-        let last = steps.end == pass.substeps;
-        self.world
-            .decide(&pass.stepper, self.actions, steps, pass.substeps);
+        let last = steps.end == ep.substeps;
+        self.world.decide(st, self.actions, steps, ep.substeps);
         if !last {
             return;
         }
         let entered = self.world.entered_before_decision();
         *self.reset_done = false;
         *self.elapsed += 1;
-        self.finish(pass, entered);
+        self.finish(st.set, ep, entered);
         self.out_alive.copy_from_slice(self.alive);
         self.accel.copy_from_slice(self.world.accel());
         self.saturated.copy_from_slice(self.world.saturated());
         self.law_accel.copy_from_slice(self.world.law_accel());
-        write_observations(self.world, &pass.params, pass.observation, self.obs);
+        write_observations(self.world, st.set.params(), ep.observation, self.obs);
         for (i, &terminated) in self.terminated.iter().enumerate() {
             if terminated {
                 self.world.deactivate(i);
             }
         }
-        let over =
-            !self.alive.iter().any(|&a| a) && !self.world.schedule().joins_pending(pass.schedule);
-        if pass.autoreset && over {
+        let pending = self
+            .world
+            .schedule()
+            .joins_pending(st.set.schedule.as_ref());
+        let over = !self.alive.iter().any(|&a| a) && !pending;
+        if autoreset && over {
             self.final_obs.copy_from_slice(self.obs);
             // The finished decision's rewards and flags stay; only the episode restarts.
-            self.begin_episode(pass);
+            self.begin_episode(st, ep);
         }
     }
 
     /// Rewards, collisions and episode ends of the environment's pursuers; `entered` were in
     /// the scene before the decision, so the schedule's joiners from there on joined in it.
-    fn finish(&mut self, pass: &Pass<'_>, entered: usize) {
+    fn finish(&mut self, set: &Settings, ep: &Episode, entered: usize) {
         let world = &*self.world;
-        let p = &pass.params;
+        let p = set.params();
         let a2 = p.accel_max * p.accel_max;
-        let truncating = *self.elapsed >= pass.max_steps;
+        let truncating = *self.elapsed >= ep.max_steps;
         let mut any_collision = false;
         for i in 0..self.alive.len() {
             self.min_distance[i] = world.step_min_distance()[i];
             self.collided[i] = self.alive[i]
-                && (self.min_distance[i] < pass.collision_radius || world.step_obstacle_hit()[i]);
+                && (self.min_distance[i] < set.collision_radius || world.step_obstacle_hit()[i]);
             any_collision |= self.collided[i];
         }
         for i in 0..self.alive.len() {
@@ -439,15 +398,15 @@ impl Slot<'_> {
                 radius: p.radius,
                 collided: self.collided[i],
                 mean_sq_accel: (world.metrics()[i].effort_l2 - self.effort_before[i])
-                    / pass.decision_time
+                    / ep.decision_time
                     / a2,
                 min_distance: self.min_distance[i],
             };
-            self.rewards[i] = pass.weights.reward(&outcome) as f32;
+            self.rewards[i] = ep.reward.reward(&outcome) as f32;
             // A pursuer that the schedule removed in this decision is terminated too.
             let left = !world.active()[i];
             self.terminated[i] = left
-                || match pass.on_collision {
+                || match ep.on_collision {
                     CollisionPolicy::Terminate => self.collided[i],
                     CollisionPolicy::EndEpisode => any_collision,
                     CollisionPolicy::Penalize => false,
@@ -463,7 +422,7 @@ impl Slot<'_> {
 pub struct EnvBatch {
     sim: BatchSim,
     config: EnvConfig,
-    resolved: Resolved,
+    episode: Episode,
     options: RunOptions,
     /// (E, n) in the current episode.
     alive: Vec<bool>,
@@ -480,34 +439,13 @@ impl EnvBatch {
     /// `num_envs` environments of `config`; validates it and allocates every buffer. Call
     /// [`EnvBatch::reset`] before stepping.
     pub fn new(num_envs: usize, config: EnvConfig, options: RunOptions) -> Result<Self> {
-        let resolved = config.resolve()?;
-        let sim = BatchSim::new(BatchConfig {
-            num_envs,
-            params: resolved.scenario.params,
-            law: config.law,
-            dt: resolved.scenario.dt,
-            control: resolved.control.clone(),
-            residual: Residual {
-                scale: config.residual_scale,
-                base: config.residual_base,
-            },
-            collision_radius: config.collision_radius,
-            enclose_tolerance: config.enclose_tolerance,
-            safety: resolved.safety,
-            search: SearchMethod::Auto,
-            threads: options.threads,
-            metrics: config.metrics,
-            target_motion: resolved.scenario.target_motion.clone(),
-            target_feedforward: config.target_feedforward,
-            schedule: resolved.schedule.clone(),
-            sensing: resolved.sensing,
-            actuator_tau: resolved.actuator_tau,
-        })?;
-        let cells = num_envs * resolved.num_pursuers();
+        let (settings, episode) = config.resolve()?;
+        let cells = num_envs * settings.num_pursuers();
+        let sim = BatchSim::new(num_envs, settings, options.threads)?;
         Ok(Self {
             sim,
             config,
-            resolved,
+            episode,
             options,
             alive: vec![false; cells],
             elapsed: vec![0; num_envs],
@@ -521,9 +459,13 @@ impl EnvBatch {
     pub fn config(&self) -> &EnvConfig {
         &self.config
     }
-    /// The configuration resolved: the scenario that runs, the control modes, the timing.
-    pub fn resolved(&self) -> &Resolved {
-        &self.resolved
+    /// The settings every step reads: the scenario that runs, the law, the control modes.
+    pub fn settings(&self) -> &Settings {
+        self.sim.settings()
+    }
+    /// The episode's rules: decisions, rewards, episode ends, observations.
+    pub fn episode(&self) -> &Episode {
+        &self.episode
     }
     /// How the batch runs.
     pub fn options(&self) -> RunOptions {
@@ -618,7 +560,6 @@ impl EnvBatch {
         out.accel[agents.clone()].fill(0.0);
         out.min_distance[agents.clone()].fill(f64::INFINITY);
         let (worlds, stepper, _) = self.sim.split_mut();
-        let pass = Pass::new(&self.config, &self.resolved, self.options, stepper);
         Slot {
             world: &mut worlds[e],
             alive: &mut self.alive[agents.clone()],
@@ -638,7 +579,7 @@ impl EnvBatch {
             reset_done: &mut out.reset_done[e],
             final_obs: &mut out.final_obs[rows],
         }
-        .begin_episode(&pass);
+        .begin_episode(&stepper, &self.episode);
         Ok(())
     }
 
@@ -674,7 +615,7 @@ impl EnvBatch {
         self.check_finished()?;
         self.check_outputs(out)?;
         self.take_actions(actions)?;
-        let substeps = self.resolved.substeps;
+        let substeps = self.episode.substeps;
         let cells = (self.num_envs() * self.num_pursuers()).max(1);
         let chunk = (CHUNK_PURSUER_STEPS / cells).max(1);
         let mut done = 0;
@@ -706,9 +647,10 @@ impl EnvBatch {
         match actions {
             Some(a) => {
                 require_len("actions", a.len(), envs * n, &format!("({envs}, {n})"))?;
-                check_actions(a, &self.resolved.control, Some(&self.alive))?;
+                let control = &self.sim.settings().control;
+                check_actions(a, control, Some(&self.alive))?;
                 for (k, (slot, &value)) in self.actions.iter_mut().zip(a).enumerate() {
-                    let used = self.alive[k] && self.resolved.control[k % n].uses_action();
+                    let used = self.alive[k] && control[k % n].uses_action();
                     *slot = if used { value } else { 0.0 };
                 }
             }
@@ -721,9 +663,10 @@ impl EnvBatch {
     /// rest of the decision: one pass over the environments.
     fn decide(&mut self, steps: std::ops::Range<usize>, out: &mut Outputs<'_>) {
         let (n, d) = (self.num_pursuers(), self.obs_dim());
-        let parallel = self.sim.parallel(self.resolved.substeps);
+        let parallel = self.sim.parallel(self.episode.substeps);
+        let autoreset = self.options.autoreset == AutoReset::SameStep;
         let (worlds, stepper, pool) = self.sim.split_mut();
-        let pass = Pass::new(&self.config, &self.resolved, self.options, stepper);
+        let episode = &self.episode;
         let (alive, elapsed) = (&mut self.alive, &mut self.elapsed);
         let (actions, effort_before) = (&self.actions, &mut self.effort_before);
         match pool.filter(|_| parallel) {
@@ -742,7 +685,7 @@ impl EnvBatch {
                     n,
                     d
                 )
-                .for_each(|slot| slot.decide(&pass, steps.clone()));
+                .for_each(|slot| slot.decide(&stepper, episode, autoreset, steps.clone()));
             }),
             None => slots!(
                 iter_mut,
@@ -757,7 +700,7 @@ impl EnvBatch {
                 n,
                 d
             )
-            .for_each(|slot| slot.decide(&pass, steps.clone())),
+            .for_each(|slot| slot.decide(&stepper, episode, autoreset, steps.clone())),
         }
     }
 
@@ -774,15 +717,6 @@ impl EnvBatch {
         }
         Ok(self.sim.summary(e))
     }
-}
-
-/// What an observation holds besides its fixed head.
-#[derive(Debug, Clone, Copy)]
-struct Observation {
-    /// Nearest pursuers listed, k.
-    neighbours: usize,
-    /// Whether the target's velocity ends the observation.
-    target_velocity: bool,
 }
 
 /// Writes every pursuer's observation (zeros for inactive ones) from what it sensed at the

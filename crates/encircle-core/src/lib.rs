@@ -35,9 +35,10 @@
 //! | [`error`] | the error type |
 //!
 //! ```
-//! use encircle_core::{scenario::Scenario, trajectory::{simulate, SimOptions}};
+//! use encircle_core::{config::EnvConfig, scenario::Scenario, trajectory::simulate};
 //! let s = Scenario::builtin("paper-join").unwrap();
-//! let traj = simulate(&s.initial_states(0), s.target, s.params, SimOptions::steps(100)).unwrap();
+//! let settings = EnvConfig::analytic(6, s.params).resolve_settings().unwrap();
+//! let traj = simulate(&settings, &s.initial_states(0), s.target, 100).unwrap();
 //! assert_eq!(traj.states.len(), 101 * 6 * 3);
 //! ```
 
@@ -52,6 +53,7 @@ pub mod config;
 pub mod control;
 pub mod env;
 pub mod error;
+pub mod features;
 pub mod formation;
 pub mod geometry;
 pub mod guidance;
@@ -67,6 +69,7 @@ pub mod safety;
 pub mod scenario;
 pub mod schedule;
 pub mod sensing;
+pub mod settings;
 pub mod target_motion;
 pub mod trajectory;
 

@@ -49,8 +49,9 @@
 //! `bearing_std` [rad], `dropout` (a probability) and `delay` [physics steps]; an `[actuator]`
 //! table gives their lateral acceleration a first-order lag `tau` [s] ([`crate::actuator`]).
 //! Both default to the paper's exact sensing and instantaneous actuator, and they act in the
-//! RL environments and in `encircle run` alike; the `EnvConfig` keywords `sensing_*` and
-//! `actuator_tau` set the same things, so giving both is refused.
+//! RL environments and in `encircle run` alike. These tables, with `[target_motion]`,
+//! `[obstacles]` and `[[schedule]]`, are the scenario's [`Features`]; what an `EnvConfig`
+//! sets of them replaces the scenario's (the one rule of [`crate::features`]).
 //!
 //! Every field is checked: `name` is an identifier (letters, digits, `_` and `-`, at most 64
 //! characters: it names output folders, never a path), `dt <= duration` (a run has at least one
@@ -67,7 +68,9 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::actuator::Actuator;
 use crate::error::{number, require_finite, require_non_negative, EncircleError, Result};
+use crate::features::Features;
 use crate::guidance::GuidanceParams;
 use crate::kinematics::{
     require_coordinates, wrap_angle, InitialPursuer, PursuerState, TargetState, MAX_COORDINATE,
@@ -305,8 +308,6 @@ pub struct Scenario {
     pub description: String,
     /// The target.
     pub target: TargetState,
-    /// How the target moves; `None`: at the target's own velocity (stationary by default).
-    pub target_motion: Option<TargetMotion>,
     /// Guidance parameters.
     pub params: GuidanceParams,
     /// Simulated time [s].
@@ -315,23 +316,11 @@ pub struct Scenario {
     pub dt: f64,
     /// Initial conditions.
     pub layout: Layout,
-    /// Dynamic obstacles ([`crate::obstacles`]); `None` (the built-ins but `obstacles`): none.
-    pub obstacles: Option<ObstacleSpec>,
-    /// Pursuers joining and leaving mid-episode in the RL environment (empty: none).
-    pub schedule: Vec<crate::schedule::Event>,
-    /// What the pursuers sense (the `[sensing]` table); default exact.
-    pub sensing: SensingConfig,
-    /// Time constant of the pursuers' actuator lag [s] (the `[actuator]` table's `tau`);
-    /// default 0, the paper's instantaneous actuator.
-    pub actuator_tau: f64,
-}
-
-/// The `[actuator]` table of a scenario file.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ActuatorEntry {
-    /// Time constant of the lag [s].
-    tau: f64,
+    /// How the target moves, the obstacles, the schedule, the sensing and the actuator (the
+    /// `[target_motion]`, `[obstacles]`, `[[schedule]]`, `[sensing]` and `[actuator]` tables;
+    /// all off for the built-ins but `moving-target`, `evasive-target`, `obstacles` and
+    /// `join-leave`).
+    pub features: Features,
 }
 
 #[derive(Deserialize)]
@@ -355,7 +344,7 @@ struct ScenarioFile {
     schedule: Vec<crate::schedule::Event>,
     #[serde(default)]
     sensing: SensingConfig,
-    actuator: Option<ActuatorEntry>,
+    actuator: Option<Actuator>,
 }
 
 /// What [`Scenario::to_toml`] writes: the same keys, every one given.
@@ -380,7 +369,7 @@ struct ScenarioOut<'a> {
     #[serde(skip_serializing_if = "SensingConfig::is_exact")]
     sensing: SensingConfig,
     #[serde(skip_serializing_if = "Option::is_none")]
-    actuator: Option<ActuatorEntry>,
+    actuator: Option<Actuator>,
 }
 
 /// Names of the built-in scenarios.
@@ -405,31 +394,21 @@ impl Scenario {
             name: name.to_owned(),
             description: description.to_owned(),
             target: TargetState::default(),
-            target_motion: None,
             params: GuidanceParams::default(),
             duration,
             dt: DEFAULT_DT,
             layout,
-            obstacles: None,
-            schedule: Vec::new(),
-            sensing: SensingConfig::default(),
-            actuator_tau: 0.0,
+            features: Features::default(),
         }
+    }
+
+    /// The scenario with `features` instead of its own.
+    fn featuring(self, features: Features) -> Self {
+        Self { features, ..self }
     }
 
     /// A built-in scenario by name (see [`BUILTIN`]).
     pub fn builtin(name: &str) -> Result<Self> {
-        let polar = |list: &[(f64, f64, f64)]| {
-            Layout::Pursuers(
-                list.iter()
-                    .map(|&(range, angle, bearing)| InitialPursuer::Polar {
-                        range,
-                        angle,
-                        bearing,
-                    })
-                    .collect(),
-            )
-        };
         Ok(match name {
             "paper-six" => Self::new(
                 "paper-six",
@@ -443,15 +422,16 @@ impl Scenario {
                 60.0,
                 polar(&PAPER_JOIN),
             ),
-            "join-leave" => Self {
+            "join-leave" => Self::new(
+                "join-leave",
+                "Four pursuers on the circle; two join from outside at 40 s, P1 leaves at 80 s",
+                120.0,
+                polar(&PAPER_JOIN[..4]),
+            )
+            .featuring(Features {
                 schedule: join_leave_schedule(),
-                ..Self::new(
-                    "join-leave",
-                    "Four pursuers on the circle; two join from outside at 40 s, P1 leaves at 80 s",
-                    120.0,
-                    polar(&PAPER_JOIN[..4]),
-                )
-            },
+                ..Features::default()
+            }),
             "swarm-10" => Self::new(
                 "swarm-10",
                 "Ten pursuers on a spiral of falling range",
@@ -470,44 +450,47 @@ impl Scenario {
                 120.0,
                 Layout::RandomAnnulus(RandomAnnulus::default()),
             ),
-            "moving-target" => Self {
+            "moving-target" => Self::new(
+                "moving-target",
+                "The paper-join starts around a target moving east at 0.2 v",
+                90.0,
+                polar(&PAPER_JOIN),
+            )
+            .featuring(Features {
                 target_motion: Some(TargetMotion::ConstantVelocity {
                     speed: 0.2,
                     heading: 0.0,
                 }),
-                ..Self::new(
-                    "moving-target",
-                    "The paper-join starts around a target moving east at 0.2 v",
-                    90.0,
-                    polar(&PAPER_JOIN),
-                )
-            },
-            "evasive-target" => Self {
+                ..Features::default()
+            }),
+            "evasive-target" => Self::new(
+                "evasive-target",
+                "The paper-join starts around a target fleeing the nearest pursuer at 0.3 v",
+                90.0,
+                polar(&PAPER_JOIN),
+            )
+            .featuring(Features {
                 target_motion: Some(TargetMotion::Evasive {
                     speed: 0.3,
                     turn_rate: 0.5,
                 }),
-                ..Self::new(
-                    "evasive-target",
-                    "The paper-join starts around a target fleeing the nearest pursuer at 0.3 v",
-                    90.0,
-                    polar(&PAPER_JOIN),
-                )
-            },
-            "obstacles" => Self {
+                ..Features::default()
+            }),
+            "obstacles" => Self::new(
+                "obstacles",
+                "The paper's six pursuers and three discs (r = 10 m) crossing at v / 2",
+                60.0,
+                polar(&PAPER_SIX),
+            )
+            .featuring(Features {
                 obstacles: Some(ObstacleSpec::Random(RandomObstacles {
                     count: 3,
                     radius: 10.0,
                     speed: 0.5,
                     motion: Motion::Line,
                 })),
-                ..Self::new(
-                    "obstacles",
-                    "The paper's six pursuers and three discs (r = 10 m) crossing at v / 2",
-                    60.0,
-                    polar(&PAPER_SIX),
-                )
-            },
+                ..Features::default()
+            }),
             _ => {
                 return Err(EncircleError::UnknownOption {
                     what: "scenario".into(),
@@ -565,15 +548,17 @@ impl Scenario {
             name: raw.name.unwrap_or_else(|| default_name(origin)),
             description: raw.description,
             target: raw.target.unwrap_or_default(),
-            target_motion: raw.target_motion,
             params: raw.params,
             duration: raw.duration.unwrap_or(DEFAULT_DURATION),
             dt: raw.dt.unwrap_or(DEFAULT_DT),
             layout,
-            obstacles: raw.obstacles,
-            schedule: raw.schedule,
-            sensing: raw.sensing,
-            actuator_tau: raw.actuator.map_or(0.0, |a| a.tau),
+            features: Features {
+                target_motion: raw.target_motion,
+                obstacles: raw.obstacles,
+                schedule: raw.schedule,
+                sensing: raw.sensing,
+                actuator: raw.actuator.unwrap_or_default(),
+            },
         };
         scenario.validate()?;
         Ok(scenario)
@@ -585,22 +570,21 @@ impl Scenario {
             Layout::Pursuers(list) => (Some(list.iter().map(PursuerEntry::from).collect()), None),
             Layout::RandomAnnulus(a) => (None, Some(*a)),
         };
+        let f = &self.features;
         let file = ScenarioOut {
             name: &self.name,
             description: &self.description,
             target: self.target,
-            target_motion: self.target_motion.as_ref(),
+            target_motion: f.target_motion.as_ref(),
             params: self.params,
             duration: self.duration,
             dt: self.dt,
             pursuers,
             random_annulus,
-            obstacles: self.obstacles.as_ref(),
-            schedule: &self.schedule,
-            sensing: self.sensing,
-            actuator: (self.actuator_tau != 0.0).then_some(ActuatorEntry {
-                tau: self.actuator_tau,
-            }),
+            obstacles: f.obstacles.as_ref(),
+            schedule: &f.schedule,
+            sensing: f.sensing,
+            actuator: (!f.actuator.is_instant()).then_some(f.actuator),
         };
         // Serialising plain numbers and strings cannot fail.
         toml::to_string(&file).unwrap_or_default()
@@ -615,11 +599,7 @@ impl Scenario {
         let t = &self.target;
         require_finite("target", &[t.x, t.y, t.vx, t.vy])?;
         require_coordinates("target", &[t.x, t.y])?;
-        if let Some(motion) = &self.target_motion {
-            check_target_motion("target_motion", motion, t)?;
-        }
-        self.sensing.validate()?;
-        crate::actuator::validate_tau(self.actuator_tau)?;
+        self.check_features()?;
         match &self.layout {
             Layout::Pursuers(list) => {
                 if list.is_empty() {
@@ -663,12 +643,9 @@ impl Scenario {
                 a.check_separation()?;
             }
         }
-        if let Some(obstacles) = &self.obstacles {
-            obstacles.validate()?;
-        }
         // Everything but the bound by the episode's length, which the RL configuration sets.
         crate::schedule::Schedule::resolve(
-            &self.schedule,
+            &self.features.schedule,
             self.num_pursuers(),
             self.dt,
             f64::INFINITY,
@@ -677,44 +654,13 @@ impl Scenario {
         Ok(())
     }
 
-    /// The scenario with the target moving by `motion` instead of its own; `name` is the
-    /// keyword that asked for it, named in errors.
-    pub fn with_target_motion(mut self, name: &str, motion: TargetMotion) -> Result<Self> {
-        check_target_motion(name, &motion, &self.target)?;
-        self.target_motion = Some(motion);
-        Ok(self)
-    }
-
-    /// The sensing perturbations and the actuator's time constant [s] of a run of this
-    /// scenario given the `EnvConfig` keywords `sensing` and `actuator_tau`: the scenario's
-    /// `[sensing]` and `[actuator]` tables, or the keywords, which must not both be set.
-    pub fn perturbations(
-        &self,
-        sensing: SensingConfig,
-        actuator_tau: f64,
-    ) -> Result<(SensingConfig, f64)> {
-        let both = |keyword: &str, value: String, table: &str| {
-            EncircleError::invalid(
-                keyword,
-                value,
-                &format!(
-                    "cannot be given with the scenario's `[{table}]` table: scenario `{}` sets \
-                     it already; give one of the two",
-                    self.name
-                ),
-            )
-        };
-        let sensing = match (sensing.first_set(), self.sensing.is_exact()) {
-            (None, _) => self.sensing,
-            (Some(_), true) => sensing,
-            (Some((keyword, value)), false) => return Err(both(keyword, number(value), "sensing")),
-        };
-        let actuator_tau = match (actuator_tau, self.actuator_tau) {
-            (tau, 0.0) => tau,
-            (0.0, tau) => tau,
-            (tau, _) => return Err(both("actuator_tau", number(tau), "actuator")),
-        };
-        Ok((sensing, actuator_tau))
+    /// Checks the scenario's features (see [`crate::features`]) but its schedule, which
+    /// depends on the episode's length: after a configuration has overridden them, too.
+    pub fn check_features(&self) -> Result<()> {
+        if let Some(motion) = &self.features.target_motion {
+            check_target_motion("target_motion", motion, &self.target)?;
+        }
+        self.features.validate()
     }
 
     /// Number of pursuers.
@@ -763,7 +709,7 @@ impl Scenario {
     /// The episode's obstacles into `out`, drawn from `rng` when they are random: what a reset
     /// draws after [`Scenario::fill_initial_states`] (nothing without obstacles).
     pub fn fill_obstacles(&self, rng: &mut ChaCha8Rng, out: &mut Vec<Obstacle>) {
-        match &self.obstacles {
+        match &self.features.obstacles {
             Some(spec) => spec.fill(rng, &self.target, &self.params, self.duration, out),
             None => out.clear(),
         }
@@ -983,6 +929,19 @@ const PAPER_JOIN: [(f64, f64, f64); 6] = [
 ];
 
 /// `join-leave`: two pursuers join at 40 s (entries drawn from the stream), P1 leaves at 80 s.
+/// A layout of pursuers given as (range [m], polar angle [rad], bearing [rad]).
+fn polar(list: &[(f64, f64, f64)]) -> Layout {
+    Layout::Pursuers(
+        list.iter()
+            .map(|&(range, angle, bearing)| InitialPursuer::Polar {
+                range,
+                angle,
+                bearing,
+            })
+            .collect(),
+    )
+}
+
 fn join_leave_schedule() -> Vec<crate::schedule::Event> {
     use crate::schedule::{Event, Leave};
     let at = |time: f64| Event {

@@ -5,64 +5,14 @@
 //! Its memory is checked against [`crate::limits`] before anything is allocated, and
 //! [`simulate_with`] lets the caller stop a long run between chunks of steps.
 
-use crate::batch::{BatchConfig, BatchSim};
-use crate::config::EnvConfig;
-use crate::error::{number, require_positive, EncircleError, Result};
+use crate::batch::BatchSim;
+use crate::error::{number, EncircleError, Result};
 use crate::geometry::Relative;
-use crate::guidance::GuidanceParams;
 use crate::kinematics::{require_coordinates, PursuerState, TargetState, MAX_COORDINATE};
 use crate::limits;
 use crate::metrics::{AgentMetrics, EpisodeSummary};
-use crate::neighbours::SearchMethod;
 use crate::obstacles::Obstacle;
-use crate::schedule::Schedule;
-use crate::sensing::SensingConfig;
-use crate::target_motion::TargetMotion;
-
-/// Options of [`simulate`] besides the law's parameters.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SimOptions {
-    /// Physics step [s]. Default: that of the built-in scenarios.
-    pub dt: f64,
-    /// Number of steps.
-    pub steps: usize,
-    /// Collision radius [m]. Default: [`EnvConfig`]'s.
-    pub collision_radius: f64,
-    /// Enclosing tolerance on |e_i| [m]. Default: [`EnvConfig`]'s.
-    pub enclose_tolerance: f64,
-    /// Neighbour search. Default auto.
-    pub search: SearchMethod,
-    /// How the target moves; `None` (the default): at its own velocity.
-    pub target_motion: Option<TargetMotion>,
-    /// The target feed-forward of the law ([`crate::guidance`]). Default: [`EnvConfig`]'s.
-    pub target_feedforward: bool,
-    /// Sensing noise, dropout and delay ([`crate::sensing`]). Default exact.
-    pub sensing: SensingConfig,
-    /// Time constant of the actuator lag [s] ([`crate::actuator`]). Default 0 (none).
-    pub actuator_tau: f64,
-    /// Seed of the sensing stream (stream 0, as [`crate::scenario::Scenario::initial_states`]
-    /// draws with environment 0's). Default 0.
-    pub seed: u64,
-}
-
-impl SimOptions {
-    /// Defaults (those of [`EnvConfig`]) with the given step count.
-    pub fn steps(steps: usize) -> Self {
-        let d = EnvConfig::default();
-        Self {
-            dt: d.scenario.dt,
-            steps,
-            collision_radius: d.collision_radius,
-            enclose_tolerance: d.enclose_tolerance,
-            search: SearchMethod::Auto,
-            target_motion: None,
-            target_feedforward: d.target_feedforward,
-            sensing: SensingConfig::default(),
-            actuator_tau: d.actuator_tau,
-            seed: 0,
-        }
-    }
-}
+use crate::settings::Settings;
 
 /// A recorded run of `steps` steps of n pursuers. Arrays are flat, row-major.
 #[derive(Debug, Clone)]
@@ -112,42 +62,80 @@ pub struct Trajectory {
 /// milliseconds of work, so Ctrl-C is answered at once without slowing the run.
 pub const CHUNK_PURSUER_STEPS: usize = 1 << 16;
 
-/// Runs the analytic law from `initial` for `options.steps` steps and records everything.
+/// Runs the analytic law under `settings` (every pursuer analytic, see
+/// [`crate::config::EnvConfig::analytic`]) from `initial` for `steps` steps and records
+/// everything.
 pub fn simulate(
+    settings: &Settings,
     initial: &[PursuerState],
     target: TargetState,
-    params: GuidanceParams,
-    options: SimOptions,
+    steps: usize,
 ) -> Result<Trajectory> {
-    simulate_with(initial, target, params, options, &[], |_| Ok(()))
+    simulate_with(settings, initial, target, steps, &[], |_| Ok(()))
 }
 
 /// [`simulate`] among `obstacles` ([`crate::obstacles`], none for an empty slice), calling
 /// `between_chunks(steps_done)` after every [`CHUNK_PURSUER_STEPS`] / n steps; an error from
 /// it ends the run with that error. The run itself is the same whatever the chunks.
 pub fn simulate_with(
+    settings: &Settings,
     initial: &[PursuerState],
     target: TargetState,
-    params: GuidanceParams,
-    options: SimOptions,
+    steps: usize,
     obstacles: &[Obstacle],
     between_chunks: impl FnMut(usize) -> Result<()>,
 ) -> Result<Trajectory> {
-    simulate_scheduled(
+    let start = Start {
         initial,
         target,
-        params,
-        options,
         obstacles,
-        None,
-        between_chunks,
-    )
+        seed: 0,
+        joiners: None,
+    };
+    record(settings, start, steps, between_chunks)
 }
 
-/// The run's size and options that are checked before anything is built.
-fn check_shape(initial: &[PursuerState], options: &SimOptions) -> Result<()> {
-    require_positive("dt", options.dt)?;
-    if options.steps == 0 {
+/// The settings' scenario run for `steps` steps as the RL env's environment 0 after
+/// `reset(seed)`: its initial states, then its obstacles, then its joiners drawn from one
+/// stream (environment 0's under `seed`, which also seeds the sensing), so that a recorded
+/// run and an episode of the env are the same physics.
+pub fn simulate_scenario(
+    settings: &Settings,
+    seed: u64,
+    steps: usize,
+    between_chunks: impl FnMut(usize) -> Result<()>,
+) -> Result<Trajectory> {
+    let s = &settings.scenario;
+    let mut rng = crate::scenario::env_rng(seed, 0);
+    let mut initial = vec![PursuerState::default(); s.num_pursuers()];
+    s.fill_initial_states(&mut rng, &mut initial);
+    let mut obstacles = Vec::new();
+    s.fill_obstacles(&mut rng, &mut obstacles);
+    let start = Start {
+        initial: &initial,
+        target: s.target,
+        obstacles: &obstacles,
+        seed,
+        joiners: settings.schedule.as_ref().map(|_| rng),
+    };
+    record(settings, start, steps, between_chunks)
+}
+
+/// Where a recorded run starts.
+struct Start<'a> {
+    /// The pursuers present at the start.
+    initial: &'a [PursuerState],
+    target: TargetState,
+    obstacles: &'a [Obstacle],
+    /// Seed of the sensing stream (stream 0).
+    seed: u64,
+    /// The stream the schedule's joiners are drawn from, with a schedule.
+    joiners: Option<rand_chacha::ChaCha8Rng>,
+}
+
+/// The run's size that is checked before anything is built.
+fn check_shape(initial: &[PursuerState], steps: usize) -> Result<()> {
+    if steps == 0 {
         return Err(EncircleError::invalid(
             "steps",
             0,
@@ -165,38 +153,35 @@ fn check_shape(initial: &[PursuerState], options: &SimOptions) -> Result<()> {
 }
 
 /// The memory of `bodies` recorded bodies over the run and the coordinates it can reach.
-fn check_run(
-    initial: &[PursuerState],
-    target: TargetState,
-    params: GuidanceParams,
-    options: &SimOptions,
-    bodies: usize,
-) -> Result<()> {
+fn check_run(settings: &Settings, start: &Start<'_>, steps: usize, bodies: usize) -> Result<()> {
+    let (params, dt) = (settings.params(), settings.dt());
+    let features = &settings.scenario.features;
     // An obstacle's samples take less room than a pursuer's.
-    let sensing = if options.sensing.is_exact() {
+    let sensing = if features.sensing.is_exact() {
         Some(0)
     } else {
-        options.sensing.bytes_per_world(bodies)
+        features.sensing.bytes_per_world(bodies)
     };
-    limits::check_trajectory(options.steps, bodies, sensing.unwrap_or(u128::MAX))?;
-    for (k, s) in initial.iter().enumerate() {
+    limits::check_trajectory(steps, bodies, sensing.unwrap_or(u128::MAX))?;
+    for (k, s) in start.initial.iter().enumerate() {
         require_coordinates(&format!("states[{k}]"), &[s.x, s.y])?;
     }
+    let target = start.target;
     require_coordinates("target", &[target.x, target.y])?;
     // Everything stays finite when nothing can travel further than the coordinates allow.
     // A target motion is slower than the pursuers (`TargetMotion::validate`).
-    let target_speed = match options.target_motion {
+    let target_speed = match features.target_motion {
         Some(_) => params.speed,
         None => target.vx.hypot(target.vy),
     };
-    let travel = (params.speed + target_speed) * options.dt * options.steps as f64;
+    let travel = (params.speed + target_speed) * dt * steps as f64;
     if travel.is_nan() || travel > MAX_COORDINATE {
         return Err(EncircleError::invalid(
             "dt",
-            number(options.dt),
+            number(dt),
             &format!(
                 "{} steps of it at {} m/s cover {} m, more than {MAX_COORDINATE:e} m",
-                options.steps,
+                steps,
                 number(params.speed),
                 number(travel)
             ),
@@ -241,53 +226,37 @@ impl Trajectory {
     }
 }
 
-/// [`simulate_with`] under a schedule of joining and leaving pursuers ([`crate::schedule`]),
-/// whose draws come from `rng` (the RL env's: environment 0's stream after the initial
-/// states): `initial` holds the pursuers present at the start, and the trajectory all of
-/// them, the joiners included (parked on the target, inactive, until they join).
-pub fn simulate_scheduled(
-    initial: &[PursuerState],
-    target: TargetState,
-    params: GuidanceParams,
-    options: SimOptions,
-    obstacles: &[Obstacle],
-    schedule: Option<(Schedule, rand_chacha::ChaCha8Rng)>,
+/// Records a run under `settings` from `start`: `start.initial` holds the pursuers present at
+/// the start, and the trajectory all of them, the schedule's joiners included (parked on the
+/// target, inactive, until they join).
+fn record(
+    settings: &Settings,
+    start: Start<'_>,
+    steps: usize,
     mut between_chunks: impl FnMut(usize) -> Result<()>,
 ) -> Result<Trajectory> {
-    check_shape(initial, &options)?;
-    let (schedule, rng) = schedule.unzip();
-    if let Some(s) = schedule.as_ref().filter(|s| s.initial != initial.len()) {
+    check_shape(start.initial, steps)?;
+    let initial = settings.initial_pursuers();
+    if start.initial.len() != initial {
         return Err(EncircleError::invalid(
             "states",
-            format!("{} pursuers", initial.len()),
-            &format!("the schedule starts with {}", s.initial),
+            format!("{} pursuers", start.initial.len()),
+            &format!("the run starts with {initial}"),
         ));
     }
-    let n = schedule.as_ref().map_or(initial.len(), |s| s.total);
-    check_run(initial, target, params, &options, n + obstacles.len())?;
-    let config = BatchConfig {
-        dt: options.dt,
-        collision_radius: options.collision_radius,
-        enclose_tolerance: options.enclose_tolerance,
-        search: options.search,
-        target_motion: options.target_motion,
-        target_feedforward: options.target_feedforward,
-        schedule,
-        sensing: options.sensing,
-        actuator_tau: options.actuator_tau,
-        ..BatchConfig::analytic(1, n, params)
-    };
-    let mut sim = BatchSim::new(config)?;
-    sim.seed_env(0, options.seed, 0)?;
+    let n = settings.num_pursuers();
+    check_run(settings, &start, steps, n + start.obstacles.len())?;
+    let mut sim = BatchSim::new(1, settings.clone(), 0)?;
+    sim.seed_env(0, start.seed, 0)?;
     // After seeding: a schedule draws its joiners from the stream its caller hands in.
-    if let Some(rng) = rng {
+    if let Some(rng) = start.joiners {
         sim.set_rng(0, rng);
     }
-    sim.reset_env(0, initial, target)?;
-    sim.set_obstacles(0, obstacles)?;
-    let steps = options.steps;
-    let mut traj = Trajectory::empty(n, steps, options.dt, params.radius, obstacles, &sim);
-    let cell = params.sensing_range.max(options.collision_radius);
+    sim.reset_env(0, start.initial, start.target)?;
+    sim.set_obstacles(0, start.obstacles)?;
+    let (params, dt) = (*settings.params(), settings.dt());
+    let mut traj = Trajectory::empty(n, steps, dt, params.radius, start.obstacles, &sim);
+    let cell = params.sensing_range.max(settings.collision_radius);
     let record_sample = |sim: &mut BatchSim, traj: &mut Trajectory| {
         let world = sim.world(0);
         let t = world.target();
@@ -330,7 +299,15 @@ pub fn simulate_scheduled(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::EnvConfig;
     use crate::scenario::Scenario;
+
+    /// The scenario's pursuers under the analytic law with the scenario's parameters.
+    fn analytic(s: &Scenario) -> Settings {
+        EnvConfig::analytic(s.num_pursuers(), s.params)
+            .resolve_settings()
+            .unwrap()
+    }
     use std::f64::consts::FRAC_PI_2;
 
     /// The recorded bearing is sigma_i of the recorded state: pi/2 for the paper-join pursuers
@@ -338,13 +315,7 @@ mod tests {
     #[test]
     fn records_the_bearing_of_each_sample() {
         let s = Scenario::builtin("paper-join").unwrap();
-        let traj = simulate(
-            &s.initial_states(0),
-            s.target,
-            s.params,
-            SimOptions::steps(200),
-        )
-        .unwrap();
+        let traj = simulate(&analytic(&s), &s.initial_states(0), s.target, 200).unwrap();
         assert_eq!(traj.bearing.len(), 201 * traj.n);
         for i in 0..4 {
             assert!((traj.bearing[i] - FRAC_PI_2).abs() < 1e-12);
@@ -363,10 +334,10 @@ mod tests {
     fn chunks_are_reported_and_do_not_change_the_run() {
         let s = Scenario::builtin("paper-six").unwrap();
         let initial = s.initial_states(0);
-        let options = SimOptions::steps(30_000);
-        let plain = simulate(&initial, s.target, s.params, options.clone()).unwrap();
+        let settings = analytic(&s);
+        let plain = simulate(&settings, &initial, s.target, 30_000).unwrap();
         let mut calls = vec![];
-        let chunked = simulate_with(&initial, s.target, s.params, options.clone(), &[], |done| {
+        let chunked = simulate_with(&settings, &initial, s.target, 30_000, &[], |done| {
             calls.push(done);
             Ok(())
         })
@@ -381,7 +352,7 @@ mod tests {
                 .take_while(|&k| k < 30_000)
                 .collect::<Vec<_>>()
         );
-        let stopped = simulate_with(&initial, s.target, s.params, options, &[], |done| {
+        let stopped = simulate_with(&settings, &initial, s.target, 30_000, &[], |done| {
             Err(EncircleError::Interrupted { done })
         });
         assert_eq!(
@@ -393,21 +364,19 @@ mod tests {
     #[test]
     fn oversized_or_empty_runs_are_refused_before_allocating() {
         let s = Scenario::builtin("paper-six").unwrap();
-        let initial = s.initial_states(0);
+        let (settings, initial) = (analytic(&s), s.initial_states(0));
         for steps in [1_000_000_000, 1 << 63, usize::MAX] {
-            let err = simulate(&initial, s.target, s.params, SimOptions::steps(steps));
+            let err = simulate(&settings, &initial, s.target, steps);
             assert!(
                 matches!(err, Err(EncircleError::TooLarge { .. })),
                 "{err:?}"
             );
         }
-        let err = simulate(&initial, s.target, s.params, SimOptions::steps(0)).unwrap_err();
+        let err = simulate(&settings, &initial, s.target, 0).unwrap_err();
         assert!(err.to_string().contains("`steps` = 0"), "{err}");
-        let far = SimOptions {
-            dt: 1e308,
-            ..SimOptions::steps(1)
-        };
-        let err = simulate(&initial, s.target, s.params, far).unwrap_err();
+        let mut far = settings.clone();
+        far.scenario.dt = 1e308;
+        let err = simulate(&far, &initial, s.target, 1).unwrap_err();
         assert!(err.to_string().contains("`dt` = 1e308"), "{err}");
     }
 }

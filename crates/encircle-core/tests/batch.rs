@@ -1,14 +1,21 @@
 //! Integration tests of the batched engine: determinism, invariants, and the paper scenarios.
 
-use encircle_core::batch::{BatchConfig, BatchSim};
-use encircle_core::control::{ControlMode, Residual, ResidualBase};
+use encircle_core::batch::BatchSim;
+use encircle_core::config::{ControlSpec, EnvConfig};
+use encircle_core::control::{ControlMode, ResidualBase};
 use encircle_core::guidance::GuidanceParams;
 use encircle_core::kinematics::PursuerState;
 use encircle_core::neighbours::SearchMethod;
 use encircle_core::scenario::Scenario;
-use encircle_core::trajectory::{simulate, SimOptions};
+use encircle_core::settings::Settings;
+use encircle_core::trajectory::simulate;
 use proptest::prelude::*;
 use std::f64::consts::PI;
+
+/// `n` pursuers under the analytic law with `params`, the rest the defaults.
+fn analytic(n: usize, params: GuidanceParams) -> Settings {
+    EnvConfig::analytic(n, params).resolve_settings().unwrap()
+}
 
 fn random_batch(
     num_envs: usize,
@@ -21,12 +28,11 @@ fn random_batch(
         .unwrap()
         .with_num_pursuers(n)
         .unwrap();
-    let config = BatchConfig {
-        threads,
+    let settings = Settings {
         search,
-        ..BatchConfig::analytic(num_envs, n, GuidanceParams::default())
+        ..analytic(n, GuidanceParams::default())
     };
-    let mut sim = BatchSim::new(config).unwrap();
+    let mut sim = BatchSim::new(num_envs, settings, threads).unwrap();
     for e in 0..num_envs {
         sim.seed_env(e, seed, e as u64).unwrap();
         sim.reset_env_from(e, &scenario).unwrap();
@@ -85,11 +91,11 @@ fn grid_and_brute_force_give_the_same_run() {
 #[test]
 fn actions_are_validated() {
     let n = 3;
-    let config = BatchConfig {
-        control: vec![ControlMode::Residual; n],
-        ..BatchConfig::analytic(2, n, GuidanceParams::default())
+    let config = EnvConfig {
+        control: ControlSpec::All(ControlMode::Residual),
+        ..EnvConfig::analytic(n, GuidanceParams::default())
     };
-    let mut sim = BatchSim::new(config).unwrap();
+    let mut sim = BatchSim::new(2, config.resolve_settings().unwrap(), 0).unwrap();
     let msg = sim.step(Some(&[0.0; 5]), 1).unwrap_err().to_string();
     assert!(msg.contains("`actions`") && msg.contains("(2, 3)"), "{msg}");
     let mut bad = [0.0; 6];
@@ -110,11 +116,7 @@ fn actions_are_validated() {
         .unwrap_err()
         .to_string()
         .contains("not analytic"));
-    assert!(BatchSim::new(BatchConfig {
-        dt: 0.0,
-        ..BatchConfig::analytic(1, 1, GuidanceParams::default())
-    })
-    .is_err());
+    assert!(BatchSim::new(0, analytic(1, GuidanceParams::default()), 0).is_err());
 }
 
 #[test]
@@ -125,15 +127,13 @@ fn residual_and_direct_modes_apply_the_action() {
         ControlMode::Direct,
     ];
     let p = GuidanceParams::default();
-    let config = BatchConfig {
-        control: modes,
-        residual: Residual {
-            scale: 4.0,
-            base: ResidualBase::Saturated,
-        },
-        ..BatchConfig::analytic(1, 3, p)
+    let config = EnvConfig {
+        control: ControlSpec::Each(modes),
+        residual_scale: 4.0,
+        residual_base: ResidualBase::Saturated,
+        ..EnvConfig::analytic(3, p)
     };
-    let mut sim = BatchSim::new(config).unwrap();
+    let mut sim = BatchSim::new(1, config.resolve_settings().unwrap(), 0).unwrap();
     let far = |k: f64| PursuerState {
         x: 300.0 * k.cos(),
         y: 300.0 * k.sin(),
@@ -163,13 +163,13 @@ fn zero_residual_is_the_analytic_law_bit_for_bit() {
             .unwrap()
             .with_num_pursuers(n)
             .unwrap();
-        let config = BatchConfig {
-            threads: 1,
-            control: vec![ControlMode::Residual; n],
-            residual: Residual { scale: 10.0, base },
-            ..BatchConfig::analytic(envs, n, GuidanceParams::default())
+        let config = EnvConfig {
+            control: ControlSpec::All(ControlMode::Residual),
+            residual_scale: 10.0,
+            residual_base: base,
+            ..EnvConfig::analytic(n, GuidanceParams::default())
         };
-        let mut residual = BatchSim::new(config).unwrap();
+        let mut residual = BatchSim::new(envs, config.resolve_settings().unwrap(), 1).unwrap();
         for e in 0..envs {
             residual.seed_env(e, 5, e as u64).unwrap();
             residual.reset_env_from(e, &scenario).unwrap();
@@ -208,10 +208,11 @@ fn a_collision_at_the_start_is_counted_in_a_one_step_run() {
         },
     ];
     let p = GuidanceParams::default();
-    let traj = simulate(&start, Default::default(), p, SimOptions::steps(1)).unwrap();
+    let settings = analytic(2, p);
+    let traj = simulate(&settings, &start, Default::default(), 1).unwrap();
     assert!(traj.summary.collision);
     assert_eq!(traj.summary.first_collision_time, Some(0.0));
-    assert!(simulate(&start, Default::default(), p, SimOptions::steps(0)).is_err());
+    assert!(simulate(&settings, &start, Default::default(), 0).is_err());
 }
 
 /// Issue 13: a pursuer far beyond any sensible range still gets finite observations, its range
@@ -241,16 +242,14 @@ fn paper_scenarios_enclose_without_collision() {
     for name in ["paper-six", "paper-join", "swarm-10"] {
         let s = Scenario::builtin(name).unwrap();
         let steps = (s.duration / s.dt).round() as usize;
-        let traj = simulate(
-            &s.initial_states(0),
-            s.target,
-            s.params,
-            SimOptions {
-                dt: s.dt,
-                ..SimOptions::steps(steps)
-            },
-        )
+        let settings = EnvConfig {
+            scenario: s.clone(),
+            control: ControlSpec::All(ControlMode::Analytic),
+            ..EnvConfig::default()
+        }
+        .resolve_settings()
         .unwrap();
+        let traj = simulate(&settings, &s.initial_states(0), s.target, steps).unwrap();
         let m = &traj.summary;
         assert!(!m.collision, "{name}: min distance {}", m.min_distance);
         assert!(traj.accel.iter().all(|a| a.abs() <= s.params.accel_max));
@@ -270,8 +269,7 @@ proptest! {
     fn invariants_hold(seed in 0u64..1000, n in 1usize..12, k in 1.0f64..300.0, accel_max in 5.0f64..200.0, phi in 0.0f64..5.0) {
         let params = GuidanceParams { k, accel_max, boundary_layer: phi, ..GuidanceParams::default() };
         let scenario = Scenario::builtin("random-annulus").unwrap().with_num_pursuers(n).unwrap();
-        let config = BatchConfig::analytic(1, n, params);
-        let mut sim = BatchSim::new(config).unwrap();
+        let mut sim = BatchSim::new(1, analytic(n, params), 0).unwrap();
         sim.seed_env(0, seed, 0).unwrap();
         sim.reset_env_from(0, &scenario).unwrap();
         for _ in 0..200 {

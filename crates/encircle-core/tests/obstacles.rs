@@ -221,7 +221,7 @@ fn a_scenario_file_takes_an_obstacles_table_and_the_keyword_overrides_it() {
         speed: 0.25,
         motion: Motion::Circle,
     });
-    assert_eq!(scenario.obstacles, Some(random));
+    assert_eq!(scenario.features.obstacles, Some(random));
     assert_eq!(
         Scenario::from_toml(&scenario.to_toml(), "again").unwrap(),
         scenario

@@ -1,7 +1,8 @@
 //! The safety filter in the batched engine: it acts after every control mode, only on what a
 //! pursuer senses, truthfully in the metrics, and without changing anything when off or idle.
 
-use encircle_core::batch::{BatchConfig, BatchSim};
+use encircle_core::batch::BatchSim;
+use encircle_core::config::{ControlSpec, EnvConfig};
 use encircle_core::control::ControlMode;
 use encircle_core::guidance::GuidanceParams;
 use encircle_core::kinematics::{PursuerState, TargetState};
@@ -32,12 +33,13 @@ fn head_on() -> [PursuerState; 3] {
 }
 
 fn sim(mode: ControlMode, safety: Option<SafetyFilter>, start: &[PursuerState]) -> BatchSim {
-    let config = BatchConfig {
-        control: vec![mode; start.len()],
-        safety,
-        ..BatchConfig::analytic(1, start.len(), GuidanceParams::default())
+    let config = EnvConfig {
+        control: ControlSpec::All(mode),
+        ..EnvConfig::analytic(start.len(), GuidanceParams::default())
     };
-    let mut sim = BatchSim::new(config).unwrap();
+    let mut settings = config.resolve_settings().unwrap();
+    settings.safety = safety;
+    let mut sim = BatchSim::new(1, settings, 0).unwrap();
     sim.reset_env(0, start, TargetState::at(0.0, 0.0)).unwrap();
     sim
 }
@@ -50,7 +52,7 @@ fn run(
     seconds: f64,
 ) -> BatchSim {
     let mut sim = sim(mode, safety, start);
-    let steps = (seconds / sim.config().dt).round() as usize;
+    let steps = (seconds / sim.settings().dt()).round() as usize;
     let actions = vec![0.0; start.len()];
     let actions = mode.uses_action().then_some(&actions[..]);
     sim.step(actions, steps).unwrap();
@@ -155,17 +157,16 @@ fn random(n: usize, threads: usize, search: SearchMethod, kind: FilterKind) -> B
         .unwrap()
         .with_num_pursuers(n)
         .unwrap();
-    let config = BatchConfig {
-        threads,
-        search,
-        safety: Some(SafetyFilter {
-            kind,
-            sensing_range: 80.0,
-            ..Default::default()
-        }),
-        ..BatchConfig::analytic(8, n, GuidanceParams::default())
-    };
-    let mut sim = BatchSim::new(config).unwrap();
+    let mut settings = EnvConfig::analytic(n, GuidanceParams::default())
+        .resolve_settings()
+        .unwrap();
+    settings.search = search;
+    settings.safety = Some(SafetyFilter {
+        kind,
+        sensing_range: 80.0,
+        ..Default::default()
+    });
+    let mut sim = BatchSim::new(8, settings, threads).unwrap();
     for e in 0..8 {
         sim.seed_env(e, 7, e as u64).unwrap();
         sim.reset_env_from(e, &scenario).unwrap();
@@ -200,13 +201,11 @@ fn grid_brute_force_and_threads_agree_with_the_filter_on() {
 
 #[test]
 fn an_invalid_filter_is_refused() {
-    let config = BatchConfig {
-        safety: Some(SafetyFilter {
-            gain: 0.0,
-            ..Default::default()
-        }),
-        ..BatchConfig::analytic(1, 2, GuidanceParams::default())
+    let config = EnvConfig {
+        safety_filter: Some(FilterKind::Reciprocal),
+        filter_gain: 0.0,
+        ..EnvConfig::analytic(2, GuidanceParams::default())
     };
-    let err = BatchSim::new(config).unwrap_err().to_string();
-    assert!(err.contains("`gain` = 0"), "{err}");
+    let err = config.resolve_settings().unwrap_err().to_string();
+    assert!(err.contains("`filter_gain` = 0"), "{err}");
 }

@@ -303,7 +303,7 @@ fn the_scenario_table_and_the_keyword_are_one_schedule() {
         scenario: s.clone(),
         ..EnvConfig::default()
     };
-    let r = from_file.resolve().unwrap();
+    let r = from_file.resolve_settings().unwrap();
     assert_eq!(
         (r.num_pursuers(), r.schedule.as_ref().unwrap().events.len()),
         (2, 2)
@@ -313,7 +313,7 @@ fn the_scenario_table_and_the_keyword_are_one_schedule() {
         schedule: Some(Vec::new()),
         ..from_file.clone()
     };
-    assert_eq!(none.resolve().unwrap().num_pursuers(), 1);
+    assert_eq!(none.resolve_settings().unwrap().num_pursuers(), 1);
     let err = Scenario::from_toml(&text.replace("join = 1", "join = 1\nlave = 2"), "t.toml")
         .unwrap_err()
         .to_string();

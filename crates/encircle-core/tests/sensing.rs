@@ -108,7 +108,7 @@ fn same_bits_whatever_the_threads_or_the_batch_size() {
     let (mut small, mut small_out) = started(c.clone(), 3, 1, 11);
     // 400 x 6 pursuers x 25 physics steps per decision: the call runs on several threads.
     let (mut big, mut big_out) = started(c, 400, 2, 11);
-    assert!(big.sim().parallel(big.resolved().substeps));
+    assert!(big.sim().parallel(big.episode().substeps));
     steps(&mut small, &mut small_out, 12);
     steps(&mut big, &mut big_out, 12);
     let d = small.obs_dim() * 6;
@@ -161,9 +161,9 @@ fn the_lag_turns_the_pursuer_by_the_analytic_heading() {
         ..EnvConfig::default()
     };
     let (mut env, mut out) = started(c, 1, 1, 0);
-    let p = env.resolved().scenario.params;
-    let dt = env.resolved().scenario.dt;
-    let substeps = env.resolved().substeps;
+    let p = *env.settings().params();
+    let dt = env.settings().dt();
+    let substeps = env.episode().substeps;
     let chi0 = env.sim().world(0).heading()[0];
     let turned = |t: f64| (50.0 * t - 50.0 * tau * (1.0 - (-t / tau).exp())) / p.speed;
     for k in 1..=8 {

@@ -1,7 +1,8 @@
 //! The moving target through every front of the engine: scenarios, the RL layer, snapshots,
 //! recorded runs, and the law's target feed-forward.
 
-use encircle_core::config::{EnvConfig, RunOptions};
+use encircle_core::config::{ControlSpec, EnvConfig, RunOptions};
+use encircle_core::control::ControlMode;
 use encircle_core::env::{EnvBatch, OutputBuffers};
 use encircle_core::geometry::Relative;
 use encircle_core::guidance::{GuidanceLaw, GuidanceParams, SlidingModeLaw, TargetRate};
@@ -9,20 +10,24 @@ use encircle_core::kinematics::{advance, PursuerState, TargetState};
 use encircle_core::laws::LawKind;
 use encircle_core::scenario::Scenario;
 use encircle_core::target_motion::TargetMotion;
-use encircle_core::trajectory::{simulate, SimOptions, Trajectory};
+use encircle_core::trajectory::{simulate, Trajectory};
 use std::f64::consts::PI;
 
 fn run(scenario: &Scenario, feedforward: bool, seconds: f64) -> Trajectory {
-    let options = SimOptions {
-        target_motion: scenario.target_motion.clone(),
+    let settings = EnvConfig {
+        scenario: scenario.clone(),
+        control: ControlSpec::All(ControlMode::Analytic),
         target_feedforward: feedforward,
-        ..SimOptions::steps((seconds / scenario.dt).round() as usize)
-    };
+        ..Default::default()
+    }
+    .resolve_settings()
+    .unwrap();
+    let steps = (seconds / scenario.dt).round() as usize;
     simulate(
+        &settings,
         &scenario.initial_states(0),
         scenario.target,
-        scenario.params,
-        options,
+        steps,
     )
     .unwrap()
 }
@@ -261,10 +266,17 @@ fn scenario_files_and_configs_round_trip_the_motion() {
         };
         let back = EnvConfig::from_toml(&config.to_toml().unwrap()).unwrap();
         assert_eq!(back, config);
-        assert!(config.resolve().unwrap().scenario.target_motion.is_some());
+        assert!(config
+            .resolve()
+            .unwrap()
+            .0
+            .scenario
+            .features
+            .target_motion
+            .is_some());
     }
     let config = EnvConfig {
-        target_motion: s.target_motion.clone(),
+        target_motion: s.features.target_motion.clone(),
         target_feedforward: true,
         observe_target_velocity: true,
         ..Default::default()

@@ -323,13 +323,13 @@ macro_rules! env_config_methods {
             /// The scenario that runs: `n_pursuers`, `params` and `dt` applied.
             #[getter]
             fn resolved_scenario(&self) -> Result<PyScenario, PyEncircleError> {
-                Ok(PyScenario(self.0.resolve()?.scenario))
+                Ok(PyScenario(self.0.resolve_settings()?.scenario))
             }
             /// Number of pursuers an episode can have: the resolved scenario's plus every joiner of
             /// the schedule (PettingZoo's `max_num_agents`).
             #[getter]
             fn max_num_agents(&self) -> Result<usize, PyEncircleError> {
-                Ok(self.0.resolve()?.num_pursuers())
+                Ok(self.0.resolve_settings()?.num_pursuers())
             }
 
             fn __reduce__(slf: &Bound<'_, Self>) -> PyResult<(Py<PyAny>, (String,))> {

@@ -454,7 +454,7 @@ impl PyEnvBatch {
     #[getter]
     fn has_schedule(&self) -> PyResult<bool> {
         let engine = self.engine()?;
-        Ok(engine.inner.resolved().schedule.is_some())
+        Ok(engine.inner.settings().schedule.is_some())
     }
 
     /// Which pursuers of environment `env` a `leave` event of the schedule removed in this
@@ -490,7 +490,7 @@ impl PyEnvBatch {
         let world = engine.inner.sim().world(env_index(&engine.inner, env)?);
         Ok(world
             .schedule()
-            .joins_pending(engine.inner.resolved().schedule.as_ref()))
+            .joins_pending(engine.inner.settings().schedule.as_ref()))
     }
 
     /// Episode metrics of environment `env` so far, as a dict (SI units; an unreached
@@ -575,13 +575,13 @@ impl PyEnvBatch {
     #[getter]
     fn substeps(&self) -> PyResult<usize> {
         let engine = self.engine()?;
-        Ok(engine.inner.resolved().substeps)
+        Ok(engine.inner.episode().substeps)
     }
     /// Decisions per episode.
     #[getter]
     fn max_steps(&self) -> PyResult<u32> {
         let engine = self.engine()?;
-        Ok(engine.inner.resolved().max_steps)
+        Ok(engine.inner.episode().max_steps)
     }
     /// Decisions taken in each environment's current episode.
     #[getter]
@@ -593,19 +593,19 @@ impl PyEnvBatch {
     #[getter]
     fn dt(&self) -> PyResult<f64> {
         let engine = self.engine()?;
-        Ok(engine.inner.resolved().scenario.dt)
+        Ok(engine.inner.settings().dt())
     }
     /// The law's parameters in effect.
     #[getter]
     fn params(&self) -> PyResult<PyGuidanceParams> {
         let engine = self.engine()?;
-        Ok(PyGuidanceParams(engine.inner.resolved().scenario.params))
+        Ok(PyGuidanceParams(*engine.inner.settings().params()))
     }
     /// The scenario that runs (`n_pursuers`, `params` and `dt` applied).
     #[getter]
     fn scenario(&self) -> PyResult<PyScenario> {
         let engine = self.engine()?;
-        Ok(PyScenario(engine.inner.resolved().scenario.clone()))
+        Ok(PyScenario(engine.inner.settings().scenario.clone()))
     }
     /// [m]
     #[getter]
@@ -631,7 +631,7 @@ impl PyEnvBatch {
         let engine = self.engine()?;
         Ok(engine
             .inner
-            .resolved()
+            .settings()
             .control
             .iter()
             .map(|m| m.name())

@@ -1,13 +1,14 @@
 //! Module-level functions: the law and Algorithm 1 on one configuration, and a recorded run.
 
-use encircle_core::batch::{BatchConfig, BatchSim};
+use encircle_core::batch::BatchSim;
+use encircle_core::config::EnvConfig;
 use encircle_core::error::require_non_negative;
 use encircle_core::guidance::GuidanceParams;
 use encircle_core::kinematics::{PursuerState, TargetState};
 use encircle_core::laws::LawKind;
 use encircle_core::limits;
 use encircle_core::recoverable;
-use encircle_core::trajectory::{simulate_with, SimOptions};
+use encircle_core::trajectory::simulate_with;
 use encircle_core::EncircleError;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
@@ -23,7 +24,8 @@ fn evaluated(
     target: TargetState,
     params: GuidanceParams,
 ) -> Result<BatchSim, EncircleError> {
-    let mut sim = BatchSim::new(BatchConfig::analytic(1, states.len(), params))?;
+    let settings = EnvConfig::analytic(states.len(), params).resolve_settings()?;
+    let mut sim = BatchSim::new(1, settings, 0)?;
     sim.reset_env(0, states, target)?;
     sim.evaluate();
     Ok(sim)
@@ -144,15 +146,16 @@ pub fn simulate(
     guarded(|| {
         let states = states_from_array("states", states)?;
         let target = target_from_tuple(target)?;
-        let defaults = SimOptions::steps(steps);
-        let options = SimOptions {
-            dt: dt.unwrap_or(defaults.dt),
+        let defaults = EnvConfig::analytic(states.len(), params);
+        let config = EnvConfig {
+            dt: dt.or(defaults.dt),
             collision_radius: collision_radius.unwrap_or(defaults.collision_radius),
             enclose_tolerance: enclose_tolerance.unwrap_or(defaults.enclose_tolerance),
             ..defaults
         };
+        let settings = config.resolve_settings().map_err(PyEncircleError)?;
         let traj = detached_interruptible(py, move |check| {
-            simulate_with(&states, target, params, options, &[], check)
+            simulate_with(&settings, &states, target, steps, &[], check)
         })?;
         PyTrajectory::new(py, traj)
     })

@@ -1,8 +1,8 @@
 //! `Scenario`: built-in and TOML scenarios.
 
+use encircle_core::config::{ControlSpec, EnvConfig};
 use encircle_core::obstacles::ObstacleSpec;
 use encircle_core::scenario::{Scenario, BUILTIN};
-use encircle_core::target_motion::TargetMotion;
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -96,7 +96,7 @@ impl PyScenario {
     /// How the target moves (a dict with its `kind`), or None: at its own velocity.
     #[getter]
     fn target_motion<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(pythonize::pythonize(py, &self.0.target_motion)?)
+        Ok(pythonize::pythonize(py, &self.0.features.target_motion)?)
     }
 
     /// The same scenario with the target moving by `motion`: None (at the target's own
@@ -105,17 +105,10 @@ impl PyScenario {
     /// pursuers' v, angles in radians).
     fn with_target_motion(&self, motion: &Bound<'_, PyAny>) -> PyResult<Self> {
         guarded(|| {
-            let motion: Option<TargetMotion> = from_python("target_motion", motion)?;
-            let scenario = Scenario {
-                target_motion: None,
-                ..self.0.clone()
-            };
-            Ok(Self(match motion {
-                Some(motion) => scenario
-                    .with_target_motion("target_motion", motion)
-                    .map_err(PyEncircleError)?,
-                None => scenario,
-            }))
+            let mut scenario = self.0.clone();
+            scenario.features.target_motion = from_python("target_motion", motion)?;
+            scenario.check_features().map_err(PyEncircleError)?;
+            Ok(Self(scenario))
         })
     }
 
@@ -144,14 +137,11 @@ impl PyScenario {
     /// scenario file.
     fn with_obstacles(&self, obstacles: &Bound<'_, PyAny>) -> PyResult<Self> {
         guarded(|| {
-            let spec: Option<ObstacleSpec> = from_python("obstacles", obstacles)?;
-            if let Some(spec) = &spec {
-                spec.validate().map_err(PyEncircleError)?;
-            }
-            Ok(Self(Scenario {
-                obstacles: spec,
-                ..self.0.clone()
-            }))
+            let mut scenario = self.0.clone();
+            scenario.features.obstacles =
+                from_python::<Option<ObstacleSpec>>("obstacles", obstacles)?;
+            scenario.check_features().map_err(PyEncircleError)?;
+            Ok(Self(scenario))
         })
     }
 
@@ -159,19 +149,19 @@ impl PyScenario {
     /// `dropout` (a probability) and `delay` [physics steps], all 0 for exact sensing.
     #[getter]
     fn sensing(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        Ok(pythonize(py, &self.0.sensing)?.unbind())
+        Ok(pythonize(py, &self.0.features.sensing)?.unbind())
     }
 
     /// Time constant of the scenario's actuator lag [s] (its `[actuator]` table; 0: none).
     #[getter]
     fn actuator_tau(&self) -> f64 {
-        self.0.actuator_tau
+        self.0.features.actuator.tau
     }
 
     /// The scenario's obstacles as a dict (None without).
     #[getter]
     fn obstacles(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        Ok(pythonize(py, &self.0.obstacles)?.unbind())
+        Ok(pythonize(py, &self.0.features.obstacles)?.unbind())
     }
 
     /// Initial states for `seed`, an (n, 3) array of [x, y, heading] (m, m, rad).
@@ -210,50 +200,30 @@ impl PyScenario {
         #[pyo3(from_py_with = arg::target_feedforward)] target_feedforward: Option<bool>,
         perturbations: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyTrajectory> {
-        use encircle_core::kinematics::steps_for;
-        use encircle_core::schedule::Schedule;
-        use encircle_core::trajectory::{simulate_scheduled, SimOptions};
+        use encircle_core::control::ControlMode;
+        use encircle_core::trajectory::simulate_scenario;
+        // The perturbation keywords on the defaults, then the run's own settings.
         let perturbed = crate::config::perturbations(py, "Scenario.run", perturbations)?;
         guarded(|| {
-            let s = self.0.clone();
-            let (sensing, actuator_tau) = s
-                .perturbations(perturbed.sensing(), perturbed.actuator_tau)
-                .map_err(PyEncircleError)?;
+            let s = &self.0;
             let dt = dt.unwrap_or(s.dt);
-            let steps = steps_for(duration.unwrap_or(s.duration), dt).map_err(PyEncircleError)?;
-            let defaults = SimOptions::steps(steps);
-            let options = SimOptions {
-                dt,
-                collision_radius: collision_radius.unwrap_or(defaults.collision_radius),
-                enclose_tolerance: enclose_tolerance.unwrap_or(defaults.enclose_tolerance),
-                target_motion: s.target_motion.clone(),
-                target_feedforward: target_feedforward.unwrap_or(defaults.target_feedforward),
-                sensing,
-                actuator_tau,
-                seed,
-                ..defaults
+            let duration = duration.unwrap_or(s.duration);
+            let steps =
+                encircle_core::kinematics::steps_for(duration, dt).map_err(PyEncircleError)?;
+            let config = EnvConfig {
+                scenario: s.clone(),
+                dt: Some(dt),
+                // The scenario's schedule acts within the run's duration.
+                max_time: duration,
+                control: ControlSpec::All(ControlMode::Analytic),
+                collision_radius: collision_radius.unwrap_or(perturbed.collision_radius),
+                enclose_tolerance: enclose_tolerance.unwrap_or(perturbed.enclose_tolerance),
+                target_feedforward: target_feedforward.unwrap_or(perturbed.target_feedforward),
+                ..perturbed
             };
-            // The scenario's schedule acts within the run's duration.
-            let schedule = Schedule::resolve(
-                &s.schedule,
-                s.num_pursuers(),
-                dt,
-                duration.unwrap_or(s.duration),
-                s.params.radius,
-            )
-            .map_err(PyEncircleError)?;
+            let settings = config.resolve_settings().map_err(PyEncircleError)?;
             let traj = detached_interruptible(py, move |check| {
-                // As the RL env's environment 0 after `reset(seed)`: the initial states, the
-                // obstacles, then the joiners, from one stream.
-                let mut rng = encircle_core::scenario::env_rng(seed, 0);
-                let mut initial = vec![Default::default(); s.num_pursuers()];
-                s.fill_initial_states(&mut rng, &mut initial);
-                let mut obstacles = Vec::new();
-                s.fill_obstacles(&mut rng, &mut obstacles);
-                let schedule = schedule.map(|sch| (sch, rng));
-                simulate_scheduled(
-                    &initial, s.target, s.params, options, &obstacles, schedule, check,
-                )
+                simulate_scenario(&settings, seed, steps, check)
             })?;
             PyTrajectory::new(py, traj)
         })

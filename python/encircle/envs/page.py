@@ -148,17 +148,18 @@ per event, the time until every active pursuer is within `enclose_tolerance` aga
 never).
 
 **Sensing noise, dropout and delay, and actuator lag** (off by default: the paper's exact,
-instantaneous sensing and actuator). The keywords `sensing_range_std` [m],
-`sensing_bearing_std` [rad], `sensing_dropout`, `sensing_delay` [physics steps] and
-`actuator_tau` [s] (the configuration table below), or a scenario file's `[sensing]` table
-(`range_std`, `bearing_std`, `dropout`, `delay`) and `[actuator]` table (`tau`), set them; a
-keyword and the table that sets the same thing are refused together. Each observer perceives
-its neighbours and the target through its own noisy, lossy, delayed measurements (the engine's
-`sensing` module docs); the law and the observation read that picture, while the reward, the
-metrics, the safety filter and the collision test use the true state. Under the actuator lag
-the applied acceleration follows the command as da/dt = (a_cmd - a) / tau, solved exactly over
-each physics step (the engine's `actuator` module docs). The draws come from a sensing stream
-of their own, so the episode's start is that of the run without them.
+instantaneous sensing and actuator). The keywords `sensing_range_std` [m], `sensing_bearing_std`
+[rad], `sensing_dropout`, `sensing_delay` [physics steps] and `actuator_tau` [s] (the
+configuration table below), or a scenario file's `[sensing]` table (`range_std`, `bearing_std`,
+`dropout`, `delay`) and `[actuator]` table (`tau`), set them; a keyword that is set replaces the
+table, as every world feature that the configuration sets (target motion, obstacles, schedule,
+sensing, actuator) replaces the scenario's. Each observer perceives its neighbours and the
+target through its own noisy, lossy, delayed measurements (the engine's `sensing` module docs);
+the law and the observation read that picture, while the reward, the metrics, the safety filter
+and the collision test use the true state. Under the actuator lag the applied acceleration
+follows the command as da/dt = (a_cmd - a) / tau, solved exactly over each physics step (the
+engine's `actuator` module docs). The draws come from a sensing stream of their own, so the
+episode's start is that of the run without them.
 
 **With SuperSuit** (tested in `tests/test_supersuit.py`; SuperSuit 3.11):
 
