@@ -1,7 +1,7 @@
 """Sensing noise, dropout and delay, and actuator lag (issue 15) through the Python fronts:
 off by default, typed errors, each keyword acts in the BatchEnv, the ParallelEnv, the SB3
 VecEnv, ``Scenario.run`` and the CLI, reaches learned controllers in evaluation, and survives
-pickling. The physics itself is tested in Rust (crates/encircle-core/src/sensing.rs,
+pickling. The physics itself is tested in Rust (crates/encircle-core/src/perturbations/sensing.rs,
 actuator.rs, tests/sensing.rs)."""
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ import encircle
 from encircle import EnvConfig
 
 # An orbiter on the circle r_d = 100 m and a pursuer 8 m outside, 0.05 rad behind it, diving
-# onto the circle at 0.1 rad (the merge of crates/encircle-core/src/safety.rs's tests).
+# onto the circle at 0.1 rad (the merge of crates/encircle-core/src/safety/mod.rs's tests).
 MERGE = encircle.Scenario.from_toml(
     "[[pursuers]]\nx = 100.0\ny = 0.0\nheading = -1.5707963267948966\n"
     "[[pursuers]]\nx = 107.86505\ny = 5.39775\nheading = -1.6207963267948966\n"

@@ -6,9 +6,11 @@
 
 #![no_main]
 
-use encircle_core::kinematics::steps_for;
+use encircle_core::env::config::{ControlSpec, EnvConfig};
+use encircle_core::geometry::kinematics::steps_for;
+use encircle_core::laws::control::ControlMode;
 use encircle_core::scenario::Scenario;
-use encircle_core::trajectory::{simulate, SimOptions};
+use encircle_core::trajectory::simulate;
 use libfuzzer_sys::fuzz_target;
 
 /// Pursuer-steps simulated per input: enough to reach the law, the neighbour search and the
@@ -41,11 +43,23 @@ fuzz_target!(|data: &[u8]| {
         );
     }
     let steps = steps_for(scenario.duration, scenario.dt).expect("validated duration and dt");
-    let options = SimOptions {
-        dt: scenario.dt,
-        ..SimOptions::steps(steps.min(BUDGET / n).max(1))
+    // The scenario's own features act, as in `Scenario.run`; its joiners are not drawn here.
+    let config = EnvConfig {
+        scenario: Scenario {
+            features: encircle_core::perturbations::Features {
+                schedule: Vec::new(),
+                ..scenario.features.clone()
+            },
+            ..scenario.clone()
+        },
+        control: ControlSpec::All(ControlMode::Analytic),
+        ..EnvConfig::default()
     };
-    if let Ok(traj) = simulate(&initial, scenario.target, scenario.params, options) {
+    let Ok(settings) = config.resolve_settings() else {
+        return;
+    };
+    let steps = steps.min(BUDGET / n).max(1);
+    if let Ok(traj) = simulate(&settings, &initial, scenario.target, steps) {
         let bad = traj.states.iter().position(|v| !v.is_finite());
         assert!(bad.is_none(), "non-finite state at flat index {bad:?}");
         assert!(

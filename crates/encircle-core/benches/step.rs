@@ -33,13 +33,13 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, Throughput};
-use encircle_core::batch::BatchSim;
-use encircle_core::config::EnvConfig;
+use encircle_core::env::config::EnvConfig;
+use encircle_core::geometry::kinematics::{advance, PursuerState, TargetState};
+use encircle_core::geometry::neighbours::{NeighbourSearch, Positions, SearchMethod};
 use encircle_core::geometry::Relative;
-use encircle_core::guidance::{law_for, GuidanceParams};
-use encircle_core::kinematics::{advance, PursuerState, TargetState};
-use encircle_core::neighbours::{NeighbourSearch, Positions, SearchMethod};
+use encircle_core::laws::guidance::{law_for, GuidanceParams};
 use encircle_core::scenario::{env_rng, Scenario};
+use encircle_core::world::BatchSim;
 
 /// Physics steps of one `random-annulus` episode (120 s at dt = 0.01 s).
 const EPISODE_STEPS: u64 = 12_000;
@@ -285,7 +285,7 @@ impl Kernel {
         }
     }
 
-    fn step(&mut self, law: &dyn encircle_core::guidance::GuidanceLaw, dt: f64) {
+    fn step(&mut self, law: &dyn encircle_core::laws::guidance::GuidanceLaw, dt: f64) {
         let p = *law.params();
         for i in 0..self.x.len() {
             self.rel[i] = Relative::from_parts(self.x[i], self.y[i], self.heading[i], &self.target);

@@ -2,8 +2,8 @@
 //!
 //! `cargo run --release --example scenario -- paper-six [k] [boundary_layer]`
 
-use encircle_core::config::{ControlSpec, EnvConfig};
-use encircle_core::control::ControlMode;
+use encircle_core::env::config::{ControlSpec, EnvConfig};
+use encircle_core::laws::control::ControlMode;
 use encircle_core::scenario::Scenario;
 use encircle_core::trajectory::simulate;
 

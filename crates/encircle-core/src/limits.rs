@@ -208,8 +208,8 @@ pub fn check_decision(substeps: usize, decision_dt: f64, dt: f64, n: usize) -> R
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::kinematics::PursuerState;
     use crate::geometry::Relative;
-    use crate::kinematics::PursuerState;
     use crate::metrics::AgentMetrics;
     use std::mem::size_of;
 
@@ -276,12 +276,12 @@ mod tests {
             + size_of::<Option<u32>>()
             + size_of::<Relative>()
             + size_of::<PursuerState>()
-            + size_of::<crate::guidance::Command>()
+            + size_of::<crate::laws::guidance::Command>()
             + size_of::<AgentMetrics>()
             + 6 * size_of::<u32>();
         // The RL layer and the binding's copy: two observations, reward, four flags, three f64
         // outputs, and the layer's own actions and effort.
-        let d = crate::env::obs_dim(crate::config::MAX_NEIGHBOURS)
+        let d = crate::env::obs_dim(crate::env::config::MAX_NEIGHBOURS)
             + crate::env::TARGET_VELOCITY_ENTRIES;
         let outputs = 2 * d * size_of::<f32>() + size_of::<f32>() + 4 + 3 * f64s;
         let rl = outputs + 2 * f64s;

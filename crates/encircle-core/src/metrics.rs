@@ -3,7 +3,7 @@
 //! Conventions (see `docs/` and the research notes): a **collision** is any pair closer than
 //! `collision_radius` [m] at any time, including the closest approach inside a step (relative
 //! speed reaches 2v), or a pursuer closer than `collision_radius` to an obstacle's disc
-//! ([`crate::obstacles`]); **time to enclose** is the first time after which every |e_i| stays below
+//! ([`crate::perturbations::obstacles`]); **time to enclose** is the first time after which every |e_i| stays below
 //! `enclose_tolerance` [m] to the end of the episode; **effort** is the L1 and L2 integral of
 //! the applied acceleration and the L1 excess over the orbit's v^2 / r_d; **chattering** is the
 //! number of sign changes of S_i per second; the **safety filter's intervention rate** is the
@@ -229,7 +229,7 @@ impl AgentMetrics {
         self.steps += 1;
     }
 
-    /// The light-metrics step ([`crate::config::MetricsMode::Light`]): only the integral of
+    /// The light-metrics step ([`crate::env::config::MetricsMode::Light`]): only the integral of
     /// a^2 [m^2/s^3] that the reward's effort term reads, for an acceleration `accel` [m/s^2]
     /// held for `dt` [s].
     #[inline]
@@ -311,7 +311,7 @@ pub struct EpisodeSummary {
     pub tracking_error: Option<f64>,
     /// Per event of the schedule of joining and leaving pursuers, in the order they act: the
     /// time from the event until every active pursuer was enclosed again [s], `None` if not
-    /// (yet); empty without a schedule (see [`crate::schedule`]).
+    /// (yet); empty without a schedule (see [`crate::perturbations::schedule`]).
     pub reenclose_times: Vec<Option<f64>>,
 }
 

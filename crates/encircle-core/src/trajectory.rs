@@ -5,14 +5,14 @@
 //! Its memory is checked against [`crate::limits`] before anything is allocated, and
 //! [`simulate_with`] lets the caller stop a long run between chunks of steps.
 
-use crate::batch::BatchSim;
 use crate::error::{number, EncircleError, Result};
+use crate::geometry::kinematics::{require_coordinates, PursuerState, TargetState, MAX_COORDINATE};
 use crate::geometry::Relative;
-use crate::kinematics::{require_coordinates, PursuerState, TargetState, MAX_COORDINATE};
 use crate::limits;
 use crate::metrics::{AgentMetrics, EpisodeSummary};
-use crate::obstacles::Obstacle;
-use crate::settings::Settings;
+use crate::perturbations::obstacles::Obstacle;
+use crate::world::settings::Settings;
+use crate::world::BatchSim;
 
 /// A recorded run of `steps` steps of n pursuers. Arrays are flat, row-major.
 #[derive(Debug, Clone)]
@@ -63,7 +63,7 @@ pub struct Trajectory {
 pub const CHUNK_PURSUER_STEPS: usize = 1 << 16;
 
 /// Runs the analytic law under `settings` (every pursuer analytic, see
-/// [`crate::config::EnvConfig::analytic`]) from `initial` for `steps` steps and records
+/// [`crate::env::config::EnvConfig::analytic`]) from `initial` for `steps` steps and records
 /// everything.
 pub fn simulate(
     settings: &Settings,
@@ -74,7 +74,7 @@ pub fn simulate(
     simulate_with(settings, initial, target, steps, &[], |_| Ok(()))
 }
 
-/// [`simulate`] among `obstacles` ([`crate::obstacles`], none for an empty slice), calling
+/// [`simulate`] among `obstacles` ([`crate::perturbations::obstacles`], none for an empty slice), calling
 /// `between_chunks(steps_done)` after every [`CHUNK_PURSUER_STEPS`] / n steps; an error from
 /// it ends the run with that error. The run itself is the same whatever the chunks.
 pub fn simulate_with(
@@ -299,7 +299,7 @@ fn record(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::EnvConfig;
+    use crate::env::config::EnvConfig;
     use crate::scenario::Scenario;
 
     /// The scenario's pursuers under the analytic law with the scenario's parameters.

@@ -1,14 +1,14 @@
 //! Integration tests of the batched engine: determinism, invariants, and the paper scenarios.
 
-use encircle_core::batch::BatchSim;
-use encircle_core::config::{ControlSpec, EnvConfig};
-use encircle_core::control::{ControlMode, ResidualBase};
-use encircle_core::guidance::GuidanceParams;
-use encircle_core::kinematics::PursuerState;
-use encircle_core::neighbours::SearchMethod;
+use encircle_core::env::config::{ControlSpec, EnvConfig};
+use encircle_core::geometry::kinematics::PursuerState;
+use encircle_core::geometry::neighbours::SearchMethod;
+use encircle_core::laws::control::{ControlMode, ResidualBase};
+use encircle_core::laws::guidance::GuidanceParams;
 use encircle_core::scenario::Scenario;
-use encircle_core::settings::Settings;
 use encircle_core::trajectory::simulate;
+use encircle_core::world::settings::Settings;
+use encircle_core::world::BatchSim;
 use proptest::prelude::*;
 use std::f64::consts::PI;
 
@@ -219,7 +219,7 @@ fn a_collision_at_the_start_is_counted_in_a_one_step_run() {
 /// error clamped to +-OBS_RANGE_LIMIT radii.
 #[test]
 fn a_far_pursuer_has_finite_observations() {
-    use encircle_core::config::{EnvConfig, RunOptions};
+    use encircle_core::env::config::{EnvConfig, RunOptions};
     use encircle_core::env::{EnvBatch, OutputBuffers, OBS_RANGE_LIMIT};
     let text = "[[pursuers]]\nrange = 1e12\nangle = 0.0\nbearing = 0.0\n\
                 [[pursuers]]\nrange = 300.0\nangle = 1.0\nbearing = 0.0\n";

@@ -1,10 +1,10 @@
 //! Dynamic obstacles through the environment: collisions at the hand-computed time, the
 //! observation, the safety filter, `on_collision`, the random draw and snapshots.
 
-use encircle_core::config::{CollisionPolicy, ControlSpec, EnvConfig, RunOptions};
-use encircle_core::control::ControlMode;
+use encircle_core::env::config::{CollisionPolicy, ControlSpec, EnvConfig, RunOptions};
 use encircle_core::env::{EnvBatch, OutputBuffers};
-use encircle_core::obstacles::{Motion, Obstacle, ObstacleSpec, RandomObstacles};
+use encircle_core::laws::control::ControlMode;
+use encircle_core::perturbations::obstacles::{Motion, Obstacle, ObstacleSpec, RandomObstacles};
 use encircle_core::safety::FilterKind;
 use encircle_core::scenario::Scenario;
 use std::f64::consts::PI;

@@ -1,14 +1,14 @@
 //! The safety filter in the batched engine: it acts after every control mode, only on what a
 //! pursuer senses, truthfully in the metrics, and without changing anything when off or idle.
 
-use encircle_core::batch::BatchSim;
-use encircle_core::config::{ControlSpec, EnvConfig};
-use encircle_core::control::ControlMode;
-use encircle_core::guidance::GuidanceParams;
-use encircle_core::kinematics::{PursuerState, TargetState};
-use encircle_core::neighbours::SearchMethod;
+use encircle_core::env::config::{ControlSpec, EnvConfig};
+use encircle_core::geometry::kinematics::{PursuerState, TargetState};
+use encircle_core::geometry::neighbours::SearchMethod;
+use encircle_core::laws::control::ControlMode;
+use encircle_core::laws::guidance::GuidanceParams;
 use encircle_core::safety::{FilterKind, SafetyFilter};
 use encircle_core::scenario::Scenario;
+use encircle_core::world::BatchSim;
 use std::f64::consts::PI;
 
 /// Two pursuers head-on 60 m apart, 1 km from the target, and a third far from both.

@@ -3,11 +3,11 @@
 //! episodes end only when nobody is alive and no join is pending, and snapshots taken
 //! mid-schedule restore to the same bits.
 
-use encircle_core::config::{CollisionPolicy, ControlSpec, EnvConfig, RunOptions};
-use encircle_core::control::ControlMode;
+use encircle_core::env::config::{CollisionPolicy, ControlSpec, EnvConfig, RunOptions};
 use encircle_core::env::{EnvBatch, OutputBuffers};
+use encircle_core::laws::control::ControlMode;
+use encircle_core::perturbations::schedule::{Event, Leave};
 use encircle_core::scenario::Scenario;
-use encircle_core::schedule::{Event, Leave};
 
 fn at(time: f64) -> Event {
     Event {

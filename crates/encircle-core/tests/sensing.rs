@@ -2,10 +2,10 @@
 //! leaves the episode's start alone, is bit-identical for a seed whatever the threads or batch
 //! size, survives a snapshot, and the lag turns a pursuer by the hand-derived heading.
 
-use encircle_core::config::{ControlSpec, EnvConfig, RunOptions};
-use encircle_core::control::ControlMode;
+use encircle_core::env::config::{ControlSpec, EnvConfig, RunOptions};
 use encircle_core::env::{EnvBatch, OutputBuffers};
-use encircle_core::kinematics::wrap_angle;
+use encircle_core::geometry::kinematics::wrap_angle;
+use encircle_core::laws::control::ControlMode;
 
 /// A keyword's name and how to set it.
 type Change = fn(&mut EnvConfig);

@@ -1,15 +1,15 @@
 //! The moving target through every front of the engine: scenarios, the RL layer, snapshots,
 //! recorded runs, and the law's target feed-forward.
 
-use encircle_core::config::{ControlSpec, EnvConfig, RunOptions};
-use encircle_core::control::ControlMode;
+use encircle_core::env::config::{ControlSpec, EnvConfig, RunOptions};
 use encircle_core::env::{EnvBatch, OutputBuffers};
+use encircle_core::geometry::kinematics::{advance, PursuerState, TargetState};
 use encircle_core::geometry::Relative;
-use encircle_core::guidance::{GuidanceLaw, GuidanceParams, SlidingModeLaw, TargetRate};
-use encircle_core::kinematics::{advance, PursuerState, TargetState};
+use encircle_core::laws::control::ControlMode;
+use encircle_core::laws::guidance::{GuidanceLaw, GuidanceParams, SlidingModeLaw, TargetRate};
 use encircle_core::laws::LawKind;
+use encircle_core::perturbations::target_motion::TargetMotion;
 use encircle_core::scenario::Scenario;
-use encircle_core::target_motion::TargetMotion;
 use encircle_core::trajectory::{simulate, Trajectory};
 use std::f64::consts::PI;
 
@@ -322,7 +322,7 @@ fn the_evasive_preset_flees_within_its_bounds() {
         assert!(dx.hypot(dy) <= 12.0 * 0.01 * (1.0 + 1e-12));
         let heading = dy.atan2(dx);
         if let Some(h) = last_heading {
-            let turn = encircle_core::kinematics::wrap_angle(heading - h).abs();
+            let turn = encircle_core::geometry::kinematics::wrap_angle(heading - h).abs();
             assert!(turn <= 0.5 * 0.01 * (1.0 + 1e-6), "step {k}: {turn}");
         }
         last_heading = Some(heading);

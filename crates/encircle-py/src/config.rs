@@ -4,17 +4,17 @@
 //! engine types, and every value is checked by the core's [`EnvConfig::resolve`]. The defaults
 //! are the core's; `None` for any keyword means "the default".
 
-use encircle_core::config::{
+use encircle_core::env::config::{
     group_fields, CollisionPolicy, ControlSpec, EnvConfig, Field, Group, MetricsMode, FIELDS,
 };
-use encircle_core::control::{ControlMode, ResidualBase};
-use encircle_core::guidance::GuidanceParams;
+use encircle_core::laws::control::{ControlMode, ResidualBase};
+use encircle_core::laws::guidance::GuidanceParams;
 use encircle_core::laws::LawKind;
-use encircle_core::obstacles::ObstacleSpec;
+use encircle_core::perturbations::obstacles::ObstacleSpec;
+use encircle_core::perturbations::schedule::Event;
+use encircle_core::perturbations::target_motion::TargetMotion;
 use encircle_core::safety::FilterKind;
 use encircle_core::scenario::Scenario;
-use encircle_core::schedule::Event;
-use encircle_core::target_motion::TargetMotion;
 use encircle_core::EncircleError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -124,7 +124,7 @@ fn check_choice(field: &Field, value: &Bound<'_, PyAny>) -> PyResult<()> {
 }
 
 /// The keywords of a recorded run's perturbations (sensing and actuator, see
-/// [`encircle_core::sensing`]): `changes` may hold only the fields of
+/// [`encircle_core::perturbations::sensing`]): `changes` may hold only the fields of
 /// [`Group::Perturbation`], applied to the defaults and checked; `caller` is named in errors.
 pub fn perturbations(
     py: Python<'_>,

@@ -5,8 +5,8 @@
 //! raise `encircle.ConfigError` naming the argument, the value and what it accepts instead.
 
 use encircle_core::error::{require_finite, EncircleError};
-use encircle_core::kinematics::require_coordinates;
-use encircle_core::kinematics::{PursuerState, TargetState};
+use encircle_core::geometry::kinematics::require_coordinates;
+use encircle_core::geometry::kinematics::{PursuerState, TargetState};
 use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::conversion::FromPyObjectOwned;
 use pyo3::prelude::*;
@@ -186,7 +186,7 @@ pub fn from_python<T: DeserializeOwned>(
 
 /// An (n, 3) array of [x, y, heading] rows as pursuer states; any array-like of numbers is
 /// accepted and converted to float64. Coordinates are finite and at most
-/// `encircle_core::kinematics::MAX_COORDINATE` [m] in magnitude.
+/// `encircle_core::geometry::kinematics::MAX_COORDINATE` [m] in magnitude.
 pub fn states_from_array(
     name: &str,
     obj: &Bound<'_, PyAny>,

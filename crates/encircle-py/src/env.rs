@@ -3,7 +3,7 @@
 
 use std::sync::{Mutex, MutexGuard, TryLockError};
 
-use encircle_core::config::{AutoReset, EnvConfig, RunOptions};
+use encircle_core::env::config::{AutoReset, EnvConfig, RunOptions};
 use encircle_core::env::{EnvBatch, Outputs};
 use encircle_core::EncircleError;
 use numpy::{

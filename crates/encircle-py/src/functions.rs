@@ -1,14 +1,14 @@
 //! Module-level functions: the law and Algorithm 1 on one configuration, and a recorded run.
 
-use encircle_core::batch::BatchSim;
-use encircle_core::config::EnvConfig;
+use encircle_core::env::config::EnvConfig;
 use encircle_core::error::require_non_negative;
-use encircle_core::guidance::GuidanceParams;
-use encircle_core::kinematics::{PursuerState, TargetState};
+use encircle_core::geometry::kinematics::{PursuerState, TargetState};
+use encircle_core::laws::guidance::GuidanceParams;
 use encircle_core::laws::LawKind;
 use encircle_core::limits;
-use encircle_core::recoverable;
+use encircle_core::safety::recoverable;
 use encircle_core::trajectory::simulate_with;
+use encircle_core::world::BatchSim;
 use encircle_core::EncircleError;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
@@ -97,7 +97,7 @@ pub fn nearest_colliding<'py>(
 /// The first pair `(i, j)`, `i < j`, of `states` that no pair of manoeuvres at the speed
 /// `params.speed` [m/s] with `|a| <= params.accel_max` [m/s^2] can keep `margin` [m] apart,
 /// or None when no pair is proven so (a proof, never a guess: see
-/// `encircle_core::recoverable`). A start with such a pair is *unrecoverable*: every
+/// `encircle_core::safety::recoverable`). A start with such a pair is *unrecoverable*: every
 /// controller collides from it at radius `margin`.
 ///
 /// `states` is an (n, 3) array of [x, y, heading] rows (m, m, rad); `margin` >= 0.

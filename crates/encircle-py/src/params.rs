@@ -1,6 +1,6 @@
 //! `GuidanceParams`: the law's parameters as an immutable Python object.
 
-use encircle_core::guidance::GuidanceParams;
+use encircle_core::laws::guidance::GuidanceParams;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 

@@ -1,7 +1,7 @@
 //! `Scenario`: built-in and TOML scenarios.
 
-use encircle_core::config::{ControlSpec, EnvConfig};
-use encircle_core::obstacles::ObstacleSpec;
+use encircle_core::env::config::{ControlSpec, EnvConfig};
+use encircle_core::perturbations::obstacles::ObstacleSpec;
 use encircle_core::scenario::{Scenario, BUILTIN};
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
@@ -12,7 +12,7 @@ use crate::convert::{arg, from_python};
 use crate::error::{detached_interruptible, guarded, PyEncircleError};
 use crate::params::{params_arg, PyGuidanceParams};
 use crate::trajectory::PyTrajectory;
-use encircle_core::guidance::GuidanceParams;
+use encircle_core::laws::guidance::GuidanceParams;
 
 /// A scenario: initial conditions, target, guidance parameters, duration [s] and dt [s].
 ///
@@ -200,7 +200,7 @@ impl PyScenario {
         #[pyo3(from_py_with = arg::target_feedforward)] target_feedforward: Option<bool>,
         perturbations: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyTrajectory> {
-        use encircle_core::control::ControlMode;
+        use encircle_core::laws::control::ControlMode;
         use encircle_core::trajectory::simulate_scenario;
         // The perturbation keywords on the defaults, then the run's own settings.
         let perturbed = crate::config::perturbations(py, "Scenario.run", perturbations)?;
@@ -208,8 +208,8 @@ impl PyScenario {
             let s = &self.0;
             let dt = dt.unwrap_or(s.dt);
             let duration = duration.unwrap_or(s.duration);
-            let steps =
-                encircle_core::kinematics::steps_for(duration, dt).map_err(PyEncircleError)?;
+            let steps = encircle_core::geometry::kinematics::steps_for(duration, dt)
+                .map_err(PyEncircleError)?;
             let config = EnvConfig {
                 scenario: s.clone(),
                 dt: Some(dt),

@@ -5,7 +5,7 @@
 //! simulated time and step count, the positions of its random streams, its obstacles, its
 //! progress through the schedule of joining and leaving pursuers, the actuator lag's state
 //! and, with perturbed sensing, the past states, perceived targets and each pursuer's last
-//! picture of the swarm, [`crate::sensing::Perception`]), which pursuers are in
+//! picture of the swarm, [`crate::perturbations::sensing::Perception`]), which pursuers are in
 //! their episode, the decisions taken, the last outputs (observations, rewards, flags,
 //! `final_obs`), the configuration (as TOML, which round-trips every float exactly) and the
 //! autoreset mode. A batch restored from it steps to the same bits as the original.
@@ -26,18 +26,18 @@ use serde::{Deserialize, Serialize};
 mod finite;
 
 use super::{EnvBatch, OutputBuffers, Outputs};
-use crate::batch::World;
-use crate::config::{AutoReset, EnvConfig, RunOptions};
+use crate::env::config::{AutoReset, EnvConfig, RunOptions};
 use crate::error::{EncircleError, Result};
+use crate::world::World;
 
 /// The first bytes of every snapshot.
 const MAGIC: [u8; 8] = *b"encircle";
 
 /// The format version this build writes and reads. 2: worlds carry the target's motion
-/// state ([`crate::target_motion`]), their obstacles and the per-pursuer obstacle-collision
-/// flags and times ([`crate::obstacles`]), their progress through the schedule of joining
-/// and leaving pursuers ([`crate::schedule`]), the actuator lag's state
-/// ([`crate::actuator`]) and the sensing state ([`crate::sensing`]). 3: the header carries
+/// state ([`crate::perturbations::target_motion`]), their obstacles and the per-pursuer obstacle-collision
+/// flags and times ([`crate::perturbations::obstacles`]), their progress through the schedule of joining
+/// and leaving pursuers ([`crate::perturbations::schedule`]), the actuator lag's state
+/// ([`crate::perturbations::actuator`]) and the sensing state ([`crate::perturbations::sensing`]). 3: the header carries
 /// the body's CRC-32.
 pub const SNAPSHOT_VERSION: u32 = 3;
 
@@ -236,8 +236,8 @@ impl EnvBatch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::{CollisionPolicy, ControlSpec};
-    use crate::control::ControlMode;
+    use crate::env::config::{CollisionPolicy, ControlSpec};
+    use crate::laws::control::ControlMode;
     use crate::scenario::env_rng;
     use rand::RngExt;
 

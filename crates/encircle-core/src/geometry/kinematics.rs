@@ -14,7 +14,7 @@ use crate::error::{number, require_positive, EncircleError, Result};
 /// Wraps an angle [rad] into `[-pi, pi)`, the paper's range for headings and angle differences.
 ///
 /// ```
-/// use encircle_core::kinematics::wrap_angle;
+/// use encircle_core::geometry::kinematics::wrap_angle;
 /// assert_eq!(wrap_angle(std::f64::consts::PI), -std::f64::consts::PI);
 /// assert!((wrap_angle(7.0) - (7.0 - 2.0 * std::f64::consts::PI)).abs() < 1e-15);
 /// ```
@@ -45,8 +45,8 @@ pub struct PursuerState {
     pub heading: f64,
 }
 
-/// The target. The paper's target is stationary; [`crate::target_motion`] moves it. The
-/// paper's law assumes it is stationary; its feed-forward variant ([`crate::guidance`]) reads
+/// The target. The paper's target is stationary; [`crate::perturbations::target_motion`] moves it. The
+/// paper's law assumes it is stationary; its feed-forward variant ([`crate::laws::guidance`]) reads
 /// the velocity.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -56,7 +56,7 @@ pub struct TargetState {
     /// North position [m].
     pub y: f64,
     /// East velocity [m/s] (default 0): in a scenario's `[target]` table, a constant velocity
-    /// (see [`crate::target_motion`]); during a run, the target's current velocity.
+    /// (see [`crate::perturbations::target_motion`]); during a run, the target's current velocity.
     #[serde(default)]
     pub vx: f64,
     /// North velocity [m/s] (default 0).
@@ -95,7 +95,7 @@ fn sinc(u: f64) -> f64 {
 /// straight line as `omega -> 0`.
 ///
 /// ```
-/// use encircle_core::kinematics::{advance, PursuerState};
+/// use encircle_core::geometry::kinematics::{advance, PursuerState};
 /// let s = advance(PursuerState { x: 0.0, y: 0.0, heading: 0.0 }, 40.0, 0.0, 0.5);
 /// assert_eq!((s.x, s.y, s.heading), (20.0, 0.0, 0.0));
 /// ```

@@ -33,8 +33,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{require_finite, require_non_negative, require_positive, EncircleError, Result};
-use crate::guidance::GuidanceParams;
-use crate::kinematics::TargetState;
+use crate::geometry::kinematics::TargetState;
+use crate::laws::guidance::GuidanceParams;
 
 /// Most obstacles one environment can hold: each pursuer checks every obstacle every step.
 pub const MAX_OBSTACLES: usize = 256;

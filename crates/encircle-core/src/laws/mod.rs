@@ -4,18 +4,22 @@
 //!
 //! | name | law | parameters |
 //! |---|---|---|
-//! | `sliding-mode` | the paper's ([`crate::guidance`]) | as given |
+//! | `sliding-mode` | the paper's ([`crate::laws::guidance`]) | as given |
 //! | `no-avoidance` | the paper's without the repulsion | `avoidance = false` |
 //! | `remedied` | the paper's with its remedies | those of [`GuidanceParams::remedied`] |
-//! | `circular-formation` | Sepulchre, Paley & Leonard ([`crate::formation`]) | as given |
+//! | `circular-formation` | Sepulchre, Paley & Leonard ([`crate::laws::formation`]) | as given |
 //!
 //! Adding a law: a variant here (its name, docs, and its arm in [`LawKind::build`]), and the
 //! law itself in its own module.
 
+pub mod control;
+pub mod formation;
+pub mod guidance;
+
 use crate::choice::choice_enum;
 use crate::error::{EncircleError, Result};
-use crate::formation::{CircularFormationLaw, FormationParams};
-use crate::guidance::{law_for, GuidanceLaw, GuidanceParams};
+use crate::laws::formation::{CircularFormationLaw, FormationParams};
+use crate::laws::guidance::{law_for, GuidanceLaw, GuidanceParams};
 
 choice_enum! {
     /// Which guidance law drives the pursuers of an environment: the registry of the analytic
@@ -23,7 +27,7 @@ choice_enum! {
     #[derive(Default)]
     pub enum LawKind as "law" {
         /// The paper's law on the parameters as given, or its no-avoidance variant when
-        /// `params.avoidance` is false ([`crate::guidance::law_for`]); the default.
+        /// `params.avoidance` is false ([`crate::laws::guidance::law_for`]); the default.
         #[default]
         SlidingMode = "sliding-mode",
         /// The paper's law without the repulsion: the parameters with `avoidance` false.
@@ -33,7 +37,7 @@ choice_enum! {
         /// [`LawKind::params`] for how they compose with given ones).
         Remedied = "remedied",
         /// The circular-formation law of Sepulchre, Paley & Leonard with its default gains
-        /// ([`crate::formation::CircularFormationLaw`]), a second baseline.
+        /// ([`crate::laws::formation::CircularFormationLaw`]), a second baseline.
         CircularFormation = "circular-formation",
     }
 }

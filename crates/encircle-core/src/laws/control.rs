@@ -12,7 +12,7 @@
 
 use crate::choice::choice_enum;
 use crate::error::{EncircleError, Result};
-use crate::guidance::Command;
+use crate::laws::guidance::Command;
 
 choice_enum! {
     /// What drives a pursuer.

@@ -11,7 +11,7 @@
 //! chi(dt)     = chi0 + (mean of a) dt / v          (chi' = a / v, integrated exactly)
 //! ```
 //!
-//! The position is integrated along the arc of the step's mean turn rate ([`crate::kinematics::advance`]
+//! The position is integrated along the arc of the step's mean turn rate ([`crate::geometry::kinematics::advance`]
 //! with the mean acceleration), which ends at the exact heading. Its error against the exact
 //! path is third order in dt per step: to leading order |a0 - a_cmd| dt^3 / (12 tau) [m] across
 //! the track (8e-5 m for a 100 m/s^2 jump at tau = 0.1 s, dt = 0.01 s), hence second order over
@@ -38,7 +38,7 @@ pub struct LagStep {
 /// `command` [m/s^2] held over the step, with time constant `tau` > 0 [s].
 ///
 /// ```
-/// use encircle_core::actuator::lag_step;
+/// use encircle_core::perturbations::actuator::lag_step;
 /// let s = lag_step(0.0, 10.0, 1.0, 1.0);
 /// assert!((s.end - 10.0 * (1.0 - (-1.0f64).exp())).abs() < 1e-12);
 /// assert!((s.mean - 10.0 * (-1.0f64).exp()).abs() < 1e-12); // 10 (1 - (1 - e^-1))
@@ -93,7 +93,7 @@ pub fn validate_tau(tau: f64) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::{advance, PursuerState};
+    use crate::geometry::kinematics::{advance, PursuerState};
 
     /// The step against the solution derived by hand: from a0 = -20 towards 30 m/s^2 at
     /// tau = 0.05 s over dt = 0.01 s, a(dt) = 30 - 50 e^-0.2, and the heading turns by

@@ -12,7 +12,10 @@
 //!
 //! `sigma` in `(0, pi)` means the pursuer revolves clockwise about the target (`theta' < 0`).
 
-use crate::kinematics::{wrap_angle, PursuerState, TargetState};
+pub mod kinematics;
+pub mod neighbours;
+
+use crate::geometry::kinematics::{wrap_angle, PursuerState, TargetState};
 
 /// What pursuer i knows of itself relative to the target, computed once per step.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]

@@ -2,7 +2,7 @@
 //! state in each world.
 //!
 //! An event is a table (`[[schedule]]` in a scenario file, a list of dicts or TOML tables for
-//! the `schedule` keyword of [`crate::config::EnvConfig`]):
+//! the `schedule` keyword of [`crate::env::config::EnvConfig`]):
 //!
 //! ```toml
 //! [[schedule]]
@@ -53,8 +53,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{require_finite, require_non_negative, EncircleError, Result};
-use crate::kinematics::{require_coordinates, InitialPursuer};
-use crate::kinematics::{PursuerState, TargetState};
+use crate::geometry::kinematics::{require_coordinates, InitialPursuer};
+use crate::geometry::kinematics::{PursuerState, TargetState};
 use crate::metrics::AgentMetrics;
 
 /// Range of a drawn joiner's entry, in units of r_d: outside the circle.

@@ -61,9 +61,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{require_positive, Result};
+use crate::geometry::kinematics::wrap_angle;
 use crate::geometry::Relative;
-use crate::guidance::{Command, GuidanceLaw, GuidanceParams};
-use crate::kinematics::wrap_angle;
+use crate::laws::guidance::{Command, GuidanceLaw, GuidanceParams};
 
 /// Gains of the circular-formation law, dimensionless (scaled by r_d and v). The defaults were
 /// chosen on 50 random-annulus starts (seeds 20000-20049) among kappa, K in {0.2, ..., 2}: all
@@ -185,8 +185,8 @@ impl GuidanceLaw for CircularFormationLaw {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::guidance::SlidingModeLaw;
-    use crate::kinematics::{advance, PursuerState, TargetState};
+    use crate::geometry::kinematics::{advance, PursuerState, TargetState};
+    use crate::laws::guidance::SlidingModeLaw;
     use std::f64::consts::PI;
 
     fn law() -> CircularFormationLaw {

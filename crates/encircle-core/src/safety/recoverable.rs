@@ -25,7 +25,7 @@
 //! pairs is ([`unrecoverable_pair`]): no controller, however good, can then avoid a collision
 //! at radius D, so a collision rate "from recoverable starts" leaves exactly those out.
 
-use crate::kinematics::PursuerState;
+use crate::geometry::kinematics::PursuerState;
 use crate::safety::escape_barrier;
 
 /// Evenly spaced times on `[0, pi R / v]` at which the bound U(t) is evaluated.
@@ -143,7 +143,7 @@ pub fn unrecoverable_pair(
 mod tests {
     use super::*;
     use crate::geometry::closest_approach;
-    use crate::kinematics::advance;
+    use crate::geometry::kinematics::advance;
     use proptest::prelude::*;
     use std::f64::consts::PI;
 

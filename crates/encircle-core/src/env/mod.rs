@@ -3,9 +3,9 @@
 //!
 //! A decision holds each learned action for `substeps` physics steps while the guidance law is
 //! evaluated at every physics step. After the decision every pursuer still in its episode gets
-//! an observation, a reward ([`crate::reward`]) and its termination and truncation flags;
+//! an observation, a reward ([`crate::env::reward`]) and its termination and truncation flags;
 //! environments whose pursuers are all done, with no join of the schedule pending
-//! ([`crate::schedule`]: a joiner enters the episode with the outputs of the decision it joins
+//! ([`crate::perturbations::schedule`]: a joiner enters the episode with the outputs of the decision it joins
 //! in, a leaver is terminated in the decision it leaves in), are reset in the same call when
 //! [`AutoReset::SameStep`] is chosen (their last observations go to [`Outputs::final_obs`]).
 //!
@@ -28,7 +28,7 @@
 //! | 8 + 5m .. | mask, x / r_s, y / r_s, cos dchi, sin dchi | the m-th nearest pursuer or obstacle within r_s in the pursuer's own frame (x ahead, y to the left), nearest first; zeros and mask 0 beyond the count |
 //! | 8 + 5k, 9 + 5k | u_x / v, u_y / v, each clamped to +-1 | only with `observe_target_velocity`: the target's velocity in the pursuer's own frame (x ahead, y to the left), what a pursuer that knows it senses |
 //!
-//! An obstacle ([`crate::obstacles`]) fills a neighbour slot like a pursuer: its position is
+//! An obstacle ([`crate::perturbations::obstacles`]) fills a neighbour slot like a pursuer: its position is
 //! the nearest point of its disc (the pursuer itself when inside), sensed when that point is
 //! within r_s and ranked by its distance among the pursuers, and dchi is the direction of its
 //! velocity (0, the x axis, for a resting disc) less the pursuer's heading. A pursuer at that
@@ -36,23 +36,28 @@
 //! do not change; the law's entries 3 to 7 know nothing of obstacles.
 //!
 //! Everything about the target and the other pursuers is what the pursuer senses: the truth by
-//! default, else with the noise, dropout and delay of [`crate::sensing`] (the same picture the
+//! default, else with the noise, dropout and delay of [`crate::perturbations::sensing`] (the same picture the
 //! law uses). Rewards are computed from the true state.
 //!
 //! **Snapshots.** [`EnvBatch::snapshot`] turns the batch mid-episode into versioned bytes and
 //! [`EnvBatch::restore`] puts a batch of the same configuration back into that state, so that
 //! it steps to the same bits as the original ([`snapshot`] says what is kept and checked).
 
-use crate::batch::{BatchSim, Stepper, World};
-use crate::config::{AutoReset, EnvConfig, RunOptions, MAX_NEIGHBOURS};
-use crate::control::check_actions;
+pub mod config;
+pub mod episode;
+pub mod reward;
+
+use crate::env::config::{AutoReset, EnvConfig, RunOptions, MAX_NEIGHBOURS};
+use crate::env::episode::{CollisionPolicy, Episode, Observation};
+use crate::env::reward::DecisionOutcome;
 use crate::error::{require_len, EncircleError, Result};
 use crate::geometry::{angular_spacing, distance_squared, radial_separation};
-use crate::guidance::GuidanceParams;
+use crate::laws::control::check_actions;
+use crate::laws::guidance::GuidanceParams;
 use crate::metrics::EpisodeSummary;
-use crate::reward::DecisionOutcome;
-use crate::settings::{CollisionPolicy, Episode, MetricsMode, Observation, Settings};
 use crate::trajectory::CHUNK_PURSUER_STEPS;
+use crate::world::settings::{MetricsMode, Settings};
+use crate::world::{BatchSim, Stepper, World};
 
 pub mod snapshot;
 pub use snapshot::{SnapshotSetup, SNAPSHOT_VERSION};
@@ -596,7 +601,7 @@ impl EnvBatch {
     ///
     /// Each environment is advanced, rewarded, observed and (with same-step autoreset)
     /// restarted in one pass, on several threads when the call's work is worth it
-    /// ([`crate::batch::run_in_parallel`]); the results do not depend on it.
+    /// ([`crate::world::run_in_parallel`]); the results do not depend on it.
     pub fn step(&mut self, actions: Option<&[f64]>, out: &mut Outputs<'_>) -> Result<()> {
         self.step_with(actions, out, &mut |_| Ok(()))
     }
@@ -720,7 +725,7 @@ impl EnvBatch {
 }
 
 /// Writes every pursuer's observation (zeros for inactive ones) from what it sensed at the
-/// world's last evaluation (the true state unless sensing is perturbed, [`crate::sensing`]).
+/// world's last evaluation (the true state unless sensing is perturbed, [`crate::perturbations::sensing`]).
 fn write_observations(world: &World, p: &GuidanceParams, what: Observation, out: &mut [f32]) {
     let k = what.neighbours;
     let extra = if what.target_velocity {

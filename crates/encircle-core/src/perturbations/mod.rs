@@ -2,24 +2,30 @@
 //! obstacles, the schedule of joining and leaving pursuers, the sensing perturbations and the
 //! actuator lag. A [`crate::scenario::Scenario`] holds one [`Features`] value (its
 //! `[target_motion]`, `[obstacles]`, `[[schedule]]`, `[sensing]` and `[actuator]` tables), and
-//! an [`crate::config::EnvConfig`] may override each feature, under one rule
+//! an [`crate::env::config::EnvConfig`] may override each feature, under one rule
 //! ([`Features::overridden_by`]): **a feature the configuration sets replaces the
 //! scenario's**; one it leaves unset (`None`, exact sensing, no lag) keeps the scenario's.
 //! The RL environments and the recorded runs ([`crate::trajectory`]) merge them the same way.
 
-use crate::actuator::Actuator;
+pub mod actuator;
+pub mod obstacles;
+pub mod schedule;
+pub mod sensing;
+pub mod target_motion;
+
 use crate::error::Result;
-use crate::obstacles::ObstacleSpec;
-use crate::schedule::Event;
-use crate::sensing::SensingConfig;
-use crate::target_motion::TargetMotion;
+use crate::perturbations::actuator::Actuator;
+use crate::perturbations::obstacles::ObstacleSpec;
+use crate::perturbations::schedule::Event;
+use crate::perturbations::sensing::SensingConfig;
+use crate::perturbations::target_motion::TargetMotion;
 
 /// The features of a world; each defaults to the paper's setting (off).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Features {
     /// How the target moves; `None`: at the target's own velocity (stationary by default).
     pub target_motion: Option<TargetMotion>,
-    /// Dynamic obstacles ([`crate::obstacles`]); `None`: none.
+    /// Dynamic obstacles ([`crate::perturbations::obstacles`]); `None`: none.
     pub obstacles: Option<ObstacleSpec>,
     /// Pursuers joining and leaving mid-episode (empty: none).
     pub schedule: Vec<Event>,

@@ -52,7 +52,7 @@
 //! (likewise `+a_max` for the left one); it can be empty only where a pursuer's pairs use
 //! opposite senses, or for a pair that enters the sensing range with h < 0. In discrete time the
 //! escape is exact too: under the zero-order hold `a = +-a_max` moves the pursuer on that very
-//! circle ([`crate::kinematics::advance`]), so h is then constant from step to step.
+//! circle ([`crate::geometry::kinematics::advance`]), so h is then constant from step to step.
 //!
 //! # The condition, and who takes responsibility
 //!
@@ -115,7 +115,7 @@
 //!
 //! # Moving obstacles
 //!
-//! An obstacle ([`crate::obstacles`]) is a neighbour that moves on its own path. The filter
+//! An obstacle ([`crate::perturbations::obstacles`]) is a neighbour that moves on its own path. The filter
 //! senses its centre p_o, its velocity u_o and its radius R_o when its edge is within the
 //! sensing range, and models it as a point that goes on at u_o without reacting. The barrier
 //! is the pursuer's escape circle against the obstacle where it is now: escaping on the circle
@@ -134,11 +134,13 @@
 //! be infeasible when an obstacle moves towards the escape circle faster than the margin
 //! allows; then the least violation is taken, as for pursuers.
 
+pub mod recoverable;
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::{require_positive, EncircleError, Result};
-use crate::kinematics::{wrap_angle, PursuerState};
-use crate::obstacles::DiscState;
+use crate::geometry::kinematics::{wrap_angle, PursuerState};
+use crate::perturbations::obstacles::DiscState;
 
 /// Who takes responsibility for a pair's barrier condition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -646,7 +648,7 @@ pub fn filter(
 mod tests {
     use super::*;
     use crate::geometry::closest_approach;
-    use crate::kinematics::advance;
+    use crate::geometry::kinematics::advance;
     use proptest::prelude::*;
     use std::f64::consts::PI;
 

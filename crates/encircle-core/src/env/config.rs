@@ -13,24 +13,26 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::actuator::Actuator;
 use crate::choice::choice_enum;
-use crate::control::Residual;
-use crate::control::{ControlMode, ResidualBase};
+pub use crate::env::episode::CollisionPolicy;
+use crate::env::episode::{Episode, Observation};
+use crate::env::reward::RewardWeights;
 use crate::error::{require_positive, EncircleError, Result};
-use crate::features::Overrides;
-use crate::guidance::GuidanceParams;
+use crate::geometry::neighbours::SearchMethod;
+use crate::laws::control::Residual;
+use crate::laws::control::{ControlMode, ResidualBase};
+use crate::laws::guidance::GuidanceParams;
 use crate::laws::LawKind;
-use crate::neighbours::SearchMethod;
-use crate::obstacles::ObstacleSpec;
-use crate::reward::RewardWeights;
+use crate::perturbations::actuator::Actuator;
+use crate::perturbations::obstacles::ObstacleSpec;
+use crate::perturbations::schedule::{Event, Schedule};
+use crate::perturbations::sensing::SensingConfig;
+use crate::perturbations::target_motion::TargetMotion;
+use crate::perturbations::Overrides;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
-use crate::schedule::{Event, Schedule};
-use crate::sensing::SensingConfig;
-pub use crate::settings::{CollisionPolicy, MetricsMode};
-use crate::settings::{Episode, Observation, Settings};
-use crate::target_motion::TargetMotion;
+pub use crate::world::settings::MetricsMode;
+use crate::world::settings::Settings;
 
 /// Most neighbours an observation can list.
 pub const MAX_NEIGHBOURS: usize = 16;
@@ -233,14 +235,14 @@ env_fields! {
     metrics: MetricsMode = MetricsMode::Full;
         "", Episode, Str, Choices::Names(&MetricsMode::NAMES),
         "\"full\" (every episode metric) or \"light\" (collisions and separation only; no summary)";
-    /// How the target moves ([`crate::target_motion`]; speeds in units of the pursuers' v).
+    /// How the target moves ([`crate::perturbations::target_motion`]; speeds in units of the pursuers' v).
     /// Default `None`: the scenario's (the built-ins' targets are stationary but for
     /// `moving-target` and `evasive-target`).
     target_motion: Option<TargetMotion> = None;
         "", World, Object, Choices::Any,
         "how the target moves: None = the scenario's, or a table {kind = \"constant-velocity\", speed, heading [rad]} | {kind = \"waypoints\", speed, points [m], cyclic} | {kind = \"evasive\", speed, turn_rate [rad/s]}; speed in units of the pursuers' v";
     /// Whether the law knows the target's velocity: the target feed-forward of
-    /// [`crate::guidance`], a documented departure from the paper. Default false.
+    /// [`crate::laws::guidance`], a documented departure from the paper. Default false.
     target_feedforward: bool = false;
         "", World, Bool, Choices::Any,
         "the law knows the target's velocity (feed-forward, a departure from the paper; docs/moving-target.md)";
@@ -249,20 +251,20 @@ env_fields! {
     observe_target_velocity: bool = false;
         "", Observation, Bool, Choices::Any,
         "observations end with the target's velocity in the pursuer's frame / v (2 entries)";
-    /// Dynamic obstacles ([`crate::obstacles`]): `{count, radius [m], speed [v], motion}`
+    /// Dynamic obstacles ([`crate::perturbations::obstacles`]): `{count, radius [m], speed [v], motion}`
     /// drawn at each reset or `{list = [...]}`. Default `None`: the scenario's (the built-ins
     /// have none, but `obstacles`).
     obstacles: Option<ObstacleSpec> = None;
         "", World, Object, Choices::Any,
         "moving discs: {count, radius [m], speed [v], motion = \"line\" | \"circle\"} drawn at each reset, or {list = [{radius, x, y, vx, vy} | {radius, cx, cy, orbit_radius, angular_speed, phase}]}; None = the scenario's";
-    /// Pursuers joining and leaving mid-episode ([`crate::schedule`]): a list of events
+    /// Pursuers joining and leaving mid-episode ([`crate::perturbations::schedule`]): a list of events
     /// `{time [s], join = k | leave = k | leave = [indices]}`. Default `None`: the
     /// scenario's (none for the built-ins but `join-leave`); `[]` is none.
     schedule: Option<Vec<Event>> = None;
         "s", World, Object, Choices::Any,
         "pursuers joining and leaving: a list of {time, join = k | leave = k | leave = [indices]}; None = the scenario's";
     /// Standard deviation of the Gaussian noise on every sensed range (neighbours, target)
-    /// [m], >= 0 ([`crate::sensing`]). Default 0 (exact).
+    /// [m], >= 0 ([`crate::perturbations::sensing`]). Default 0 (exact).
     sensing_range_std: f64 = 0.0;
         "m", Perturbation, Float, Choices::Any,
         "std of the Gaussian noise on each sensed range (neighbours, target); 0 = exact";
@@ -280,7 +282,7 @@ env_fields! {
         "steps", Perturbation, Int, Choices::Any,
         "age of the neighbour and target measurements in physics steps; own state is current";
     /// Time constant of the first-order actuator lag on the lateral acceleration [s], >= 0
-    /// ([`crate::actuator`]). Default 0: the paper's instantaneous actuator.
+    /// ([`crate::perturbations::actuator`]). Default 0: the paper's instantaneous actuator.
     actuator_tau: f64 = 0.0;
         "s", Perturbation, Float, Choices::Any,
         "time constant of the first-order lag on the lateral acceleration; 0 = instantaneous";
@@ -515,7 +517,7 @@ impl EnvConfig {
         Ok(scenario)
     }
 
-    /// The world features this configuration sets (see [`crate::features`]: each replaces
+    /// The world features this configuration sets (see [`crate::perturbations`]: each replaces
     /// the scenario's).
     fn overrides(&self) -> Overrides {
         let sensing = self.sensing();
@@ -784,13 +786,15 @@ mod tests {
                 speed: 0.3,
                 turn_rate: 0.5,
             }),
-            obstacles: Some(ObstacleSpec::List(vec![crate::obstacles::Obstacle::Line {
-                radius: 1.0,
-                x: 0.0,
-                y: 0.0,
-                vx: 1.0,
-                vy: 0.0,
-            }])),
+            obstacles: Some(ObstacleSpec::List(vec![
+                crate::perturbations::obstacles::Obstacle::Line {
+                    radius: 1.0,
+                    x: 0.0,
+                    y: 0.0,
+                    vx: 1.0,
+                    vy: 0.0,
+                },
+            ])),
             schedule: Some(Vec::new()),
             ..Default::default()
         }

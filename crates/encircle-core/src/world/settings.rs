@@ -1,35 +1,20 @@
 //! The resolved settings: what every physics step, every decision and every recorded run
-//! reads, computed and checked once by [`crate::config::EnvConfig::resolve`] (or
-//! [`crate::config::EnvConfig::resolve_settings`] for a recorded run, which takes no decisions).
+//! reads, computed and checked once by [`crate::env::config::EnvConfig::resolve`] (or
+//! [`crate::env::config::EnvConfig::resolve_settings`] for a recorded run, which takes no decisions).
 //!
-//! [`Settings`] is what a world needs to step: the law, the control modes, the filter, the
-//! world's features (in its scenario) and the derived search cell. [`Episode`] is what the RL
-//! layer adds on top: decisions, rewards and episode ends. Neither is re-validated where it
-//! is used, and a step reads both by reference, so nothing is copied per call.
+//! [`Settings`] is what a world needs to step: the law, the control modes, the filter and the
+//! world's features (in its scenario). The RL layer adds its [`crate::env::episode::Episode`]
+//! (decisions, rewards and episode ends). Neither is re-validated where it is used, and a
+//! step reads both by reference, so nothing is copied per call.
 
 use crate::choice::choice_enum;
-use crate::control::{ControlMode, Residual};
-use crate::guidance::GuidanceParams;
+use crate::geometry::neighbours::SearchMethod;
+use crate::laws::control::{ControlMode, Residual};
+use crate::laws::guidance::GuidanceParams;
 use crate::laws::LawKind;
-use crate::neighbours::SearchMethod;
-use crate::reward::RewardWeights;
+use crate::perturbations::schedule::Schedule;
 use crate::safety::SafetyFilter;
 use crate::scenario::Scenario;
-use crate::schedule::Schedule;
-
-choice_enum! {
-    /// What happens to pursuers that collide.
-    #[derive(Default)]
-    pub enum CollisionPolicy as "on_collision" {
-        /// The colliding pursuers are terminated and leave the simulation; the others go on.
-        #[default]
-        Terminate = "terminate",
-        /// Any collision terminates every pursuer of the environment.
-        EndEpisode = "end",
-        /// Collisions are only penalised.
-        Penalize = "penalize",
-    }
-}
 
 choice_enum! {
     /// Which per-pursuer metrics the engine keeps during an episode.
@@ -109,30 +94,4 @@ impl Settings {
             .max(self.collision_radius + 2.0 * p.speed * self.dt())
             .max(self.safety.map_or(0.0, |s| s.sensing_range))
     }
-}
-
-/// What each observation holds beyond the fixed entries.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Observation {
-    /// Nearest pursuers listed, k.
-    pub neighbours: usize,
-    /// Whether the target's velocity is appended.
-    pub target_velocity: bool,
-}
-
-/// What the RL layer adds to [`Settings`]: decisions, rewards and episode ends.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Episode {
-    /// Physics steps per decision (>= 1).
-    pub substeps: usize,
-    /// Decisions per episode before truncation (>= 1).
-    pub max_steps: u32,
-    /// Length of a decision [s].
-    pub decision_time: f64,
-    /// The reward weights.
-    pub reward: RewardWeights,
-    /// What a collision does to the episode.
-    pub on_collision: CollisionPolicy,
-    /// What each observation holds.
-    pub observation: Observation,
 }

@@ -16,7 +16,7 @@
 use crate::error::{require_non_negative, require_positive, Result};
 
 /// The weights of the reward terms (see the module docs). The defaults live in
-/// [`crate::config::EnvConfig`].
+/// [`crate::env::config::EnvConfig`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RewardWeights {
     /// Weight of the range term (dimensionless).

@@ -14,7 +14,7 @@
 //! y = 0.0                  # vx, vy [m/s]: a constant velocity (default 0)
 //!
 //! [target_motion]          # or how the target moves, speeds in units of v (see
-//! kind = "evasive"         # `crate::target_motion`); not together with vx, vy
+//! kind = "evasive"         # `crate::perturbations::target_motion`); not together with vx, vy
 //! speed = 0.3
 //! turn_rate = 0.5
 //!
@@ -33,7 +33,7 @@
 //! ```
 //!
 //! `[[schedule]]` tables (optional) add pursuers joining and leaving mid-episode in the RL
-//! environment (see [`crate::schedule`]); `encircle run` and [`crate::trajectory`] do not use
+//! environment (see [`crate::perturbations::schedule`]); `encircle run` and [`crate::trajectory`] do not use
 //! them.
 //!
 //! Instead of `[[pursuers]]`, a `[random_annulus]` table draws them from a seed:
@@ -41,17 +41,17 @@
 //! the polar angle is uniform on [0, 2 pi). `min_separation` [m] (default 0: off) redraws a
 //! pursuer that starts closer than that to one drawn before it ([`RandomAnnulus`]).
 //!
-//! An `[obstacles]` table adds dynamic obstacles ([`crate::obstacles`]): `count`, `radius` [m],
+//! An `[obstacles]` table adds dynamic obstacles ([`crate::perturbations::obstacles`]): `count`, `radius` [m],
 //! `speed` (in units of v) and `motion = "line"` or `"circle"`, drawn at each reset, or
 //! `list = [{radius, x, y, vx, vy}, {radius, cx, cy, orbit_radius, angular_speed, phase}]`.
 //!
-//! A `[sensing]` table perturbs what the pursuers sense ([`crate::sensing`]): `range_std` [m],
+//! A `[sensing]` table perturbs what the pursuers sense ([`crate::perturbations::sensing`]): `range_std` [m],
 //! `bearing_std` [rad], `dropout` (a probability) and `delay` [physics steps]; an `[actuator]`
-//! table gives their lateral acceleration a first-order lag `tau` [s] ([`crate::actuator`]).
+//! table gives their lateral acceleration a first-order lag `tau` [s] ([`crate::perturbations::actuator`]).
 //! Both default to the paper's exact sensing and instantaneous actuator, and they act in the
 //! RL environments and in `encircle run` alike. These tables, with `[target_motion]`,
 //! `[obstacles]` and `[[schedule]]`, are the scenario's [`Features`]; what an `EnvConfig`
-//! sets of them replaces the scenario's (the one rule of [`crate::features`]).
+//! sets of them replaces the scenario's (the one rule of [`crate::perturbations`]).
 //!
 //! Every field is checked: `name` is an identifier (letters, digits, `_` and `-`, at most 64
 //! characters: it names output folders, never a path), `dt <= duration` (a run has at least one
@@ -59,6 +59,10 @@
 //! span, ranges are >= 0, and coordinates at most [`MAX_COORDINATE`] in magnitude. A file is at
 //! most [`crate::limits::MAX_SCENARIO_FILE_BYTES`]; parse errors give the line, the column, the
 //! key and the parser's reason, never the file's text.
+
+mod builtin;
+
+pub use builtin::BUILTIN;
 
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::io::Read;
@@ -68,17 +72,17 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::actuator::Actuator;
 use crate::error::{number, require_finite, require_non_negative, EncircleError, Result};
-use crate::features::Features;
-use crate::guidance::GuidanceParams;
-use crate::kinematics::{
-    require_coordinates, wrap_angle, InitialPursuer, PursuerState, TargetState, MAX_COORDINATE,
+use crate::geometry::kinematics::{
+    require_coordinates, InitialPursuer, PursuerState, TargetState, MAX_COORDINATE,
 };
+use crate::laws::guidance::GuidanceParams;
 use crate::limits::{self, MAX_SCENARIO_FILE_BYTES};
-use crate::obstacles::{Motion, Obstacle, ObstacleSpec, RandomObstacles};
-use crate::sensing::SensingConfig;
-use crate::target_motion::TargetMotion;
+use crate::perturbations::actuator::Actuator;
+use crate::perturbations::obstacles::{Obstacle, ObstacleSpec};
+use crate::perturbations::sensing::SensingConfig;
+use crate::perturbations::target_motion::TargetMotion;
+use crate::perturbations::Features;
 
 /// Longest scenario name (it names output folders and files).
 pub const MAX_NAME_LEN: usize = 64;
@@ -341,7 +345,7 @@ struct ScenarioFile {
     #[serde(default)]
     obstacles: Option<ObstacleSpec>,
     #[serde(default)]
-    schedule: Vec<crate::schedule::Event>,
+    schedule: Vec<crate::perturbations::schedule::Event>,
     #[serde(default)]
     sensing: SensingConfig,
     actuator: Option<Actuator>,
@@ -365,25 +369,12 @@ struct ScenarioOut<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     obstacles: Option<&'a ObstacleSpec>,
     #[serde(skip_serializing_if = "<[_]>::is_empty")]
-    schedule: &'a [crate::schedule::Event],
+    schedule: &'a [crate::perturbations::schedule::Event],
     #[serde(skip_serializing_if = "SensingConfig::is_exact")]
     sensing: SensingConfig,
     #[serde(skip_serializing_if = "Option::is_none")]
     actuator: Option<Actuator>,
 }
-
-/// Names of the built-in scenarios.
-pub const BUILTIN: [&str; 9] = [
-    "paper-six",
-    "paper-join",
-    "swarm-10",
-    "swarm-20",
-    "random-annulus",
-    "moving-target",
-    "evasive-target",
-    "obstacles",
-    "join-leave",
-];
 
 const DEFAULT_DURATION: f64 = 60.0;
 const DEFAULT_DT: f64 = 0.01;
@@ -400,105 +391,6 @@ impl Scenario {
             layout,
             features: Features::default(),
         }
-    }
-
-    /// The scenario with `features` instead of its own.
-    fn featuring(self, features: Features) -> Self {
-        Self { features, ..self }
-    }
-
-    /// A built-in scenario by name (see [`BUILTIN`]).
-    pub fn builtin(name: &str) -> Result<Self> {
-        Ok(match name {
-            "paper-six" => Self::new(
-                "paper-six",
-                "Six pursuers starting away from the target (the paper's first figure)",
-                60.0,
-                polar(&PAPER_SIX),
-            ),
-            "paper-join" => Self::new(
-                "paper-join",
-                "Four pursuers on the circle, two joining (the paper's second figure)",
-                60.0,
-                polar(&PAPER_JOIN),
-            ),
-            "join-leave" => Self::new(
-                "join-leave",
-                "Four pursuers on the circle; two join from outside at 40 s, P1 leaves at 80 s",
-                120.0,
-                polar(&PAPER_JOIN[..4]),
-            )
-            .featuring(Features {
-                schedule: join_leave_schedule(),
-                ..Features::default()
-            }),
-            "swarm-10" => Self::new(
-                "swarm-10",
-                "Ten pursuers on a spiral of falling range",
-                90.0,
-                swarm(10),
-            ),
-            "swarm-20" => Self::new(
-                "swarm-20",
-                "Twenty pursuers on a spiral of falling range",
-                90.0,
-                swarm(20),
-            ),
-            "random-annulus" => Self::new(
-                "random-annulus",
-                "n pursuers drawn from the annulus 200-700 m with bearings in [0.05, pi/2]",
-                120.0,
-                Layout::RandomAnnulus(RandomAnnulus::default()),
-            ),
-            "moving-target" => Self::new(
-                "moving-target",
-                "The paper-join starts around a target moving east at 0.2 v",
-                90.0,
-                polar(&PAPER_JOIN),
-            )
-            .featuring(Features {
-                target_motion: Some(TargetMotion::ConstantVelocity {
-                    speed: 0.2,
-                    heading: 0.0,
-                }),
-                ..Features::default()
-            }),
-            "evasive-target" => Self::new(
-                "evasive-target",
-                "The paper-join starts around a target fleeing the nearest pursuer at 0.3 v",
-                90.0,
-                polar(&PAPER_JOIN),
-            )
-            .featuring(Features {
-                target_motion: Some(TargetMotion::Evasive {
-                    speed: 0.3,
-                    turn_rate: 0.5,
-                }),
-                ..Features::default()
-            }),
-            "obstacles" => Self::new(
-                "obstacles",
-                "The paper's six pursuers and three discs (r = 10 m) crossing at v / 2",
-                60.0,
-                polar(&PAPER_SIX),
-            )
-            .featuring(Features {
-                obstacles: Some(ObstacleSpec::Random(RandomObstacles {
-                    count: 3,
-                    radius: 10.0,
-                    speed: 0.5,
-                    motion: Motion::Line,
-                })),
-                ..Features::default()
-            }),
-            _ => {
-                return Err(EncircleError::UnknownOption {
-                    what: "scenario".into(),
-                    value: name.into(),
-                    allowed: format!("{} or a path to a .toml file", BUILTIN.join(", ")),
-                })
-            }
-        })
     }
 
     /// A built-in name, or else a path to a TOML file (a regular file of at most
@@ -595,7 +487,7 @@ impl Scenario {
         validate_name(&self.name)?;
         self.params.validate()?;
         // Both positive, dt <= duration, and a countable number of steps.
-        crate::kinematics::steps_for(self.duration, self.dt)?;
+        crate::geometry::kinematics::steps_for(self.duration, self.dt)?;
         let t = &self.target;
         require_finite("target", &[t.x, t.y, t.vx, t.vy])?;
         require_coordinates("target", &[t.x, t.y])?;
@@ -644,7 +536,7 @@ impl Scenario {
             }
         }
         // Everything but the bound by the episode's length, which the RL configuration sets.
-        crate::schedule::Schedule::resolve(
+        crate::perturbations::schedule::Schedule::resolve(
             &self.features.schedule,
             self.num_pursuers(),
             self.dt,
@@ -654,7 +546,7 @@ impl Scenario {
         Ok(())
     }
 
-    /// Checks the scenario's features (see [`crate::features`]) but its schedule, which
+    /// Checks the scenario's features (see [`crate::perturbations`]) but its schedule, which
     /// depends on the episode's length: after a configuration has overridden them, too.
     pub fn check_features(&self) -> Result<()> {
         if let Some(motion) = &self.features.target_motion {
@@ -898,94 +790,6 @@ fn redact_values(reason: &str) -> String {
         }
     }
     reason.to_owned()
-}
-
-/// `paper-six`: (range [m], polar angle [rad], bearing [rad]) of P1..P6. The paper gives only
-/// the clockwise orderings, P2-P1-P3-P4-P5-P6 at the start and P2-P3-P1-P4-P6-P5 at the end;
-/// these values were found by `python examples/search_initial_conditions.py --scenario
-/// paper-six --trials 3000 --refine 1500 --seed 2` and reproduce both orderings without a
-/// collision. P3 and P6 are repelled by P1 and P5 as in the paper, but P1 and P5 are also
-/// briefly repelled by them after being overtaken (see `docs/reproduction.md`).
-const PAPER_SIX: [(f64, f64, f64); 6] = [
-    (520.0, -2.65, 0.55),
-    (330.0, -1.15, 0.45),
-    (280.0, 3.10, 1.10),
-    (340.0, 0.75, 0.65),
-    (540.0, 0.00, 0.85),
-    (310.0, -0.50, 1.20),
-];
-
-/// `paper-join`: P1..P4 on the circle (r_d, tangent, evenly spaced); P5 and P6 join from
-/// outside. Found by `python examples/search_initial_conditions.py --scenario paper-join
-/// --trials 1500 --refine 500 --seed 1`: P5 joins without a nearest colliding pursuer, P6 has
-/// P5 as its only one and settles behind it, all enclosed by 35 s.
-const PAPER_JOIN: [(f64, f64, f64); 6] = [
-    (100.0, 0.0, FRAC_PI_2),
-    (100.0, FRAC_PI_2, FRAC_PI_2),
-    (100.0, PI, FRAC_PI_2),
-    (100.0, -FRAC_PI_2, FRAC_PI_2),
-    (160.0, 1.75, 0.70),
-    (500.0, 0.55, 0.70),
-];
-
-/// `join-leave`: two pursuers join at 40 s (entries drawn from the stream), P1 leaves at 80 s.
-/// A layout of pursuers given as (range [m], polar angle [rad], bearing [rad]).
-fn polar(list: &[(f64, f64, f64)]) -> Layout {
-    Layout::Pursuers(
-        list.iter()
-            .map(|&(range, angle, bearing)| InitialPursuer::Polar {
-                range,
-                angle,
-                bearing,
-            })
-            .collect(),
-    )
-}
-
-fn join_leave_schedule() -> Vec<crate::schedule::Event> {
-    use crate::schedule::{Event, Leave};
-    let at = |time: f64| Event {
-        time,
-        join: None,
-        leave: None,
-        range: None,
-        angle: None,
-        bearing: None,
-    };
-    vec![
-        Event {
-            join: Some(2),
-            ..at(40.0)
-        },
-        Event {
-            leave: Some(Leave::Indices(vec![0])),
-            ..at(80.0)
-        },
-    ]
-}
-
-/// n pursuers evenly spaced in polar angle, numbered clockwise (angle -2 pi k / n), with range
-/// falling linearly from 700 m (P1) to 550 m (Pn) and bearing 1.35 rad for all: the swarm
-/// starts of `python examples/search_initial_conditions.py --scenario swarm-10`. With 10
-/// pursuers the paper's law encloses without a collision; with 20 (spacing 31 m on the circle,
-/// inside r_s = 50 m) no start of this or any other family searched is collision-free.
-fn swarm(n: usize) -> Layout {
-    Layout::Pursuers(
-        (0..n)
-            .map(|k| {
-                let frac = if n > 1 {
-                    k as f64 / (n - 1) as f64
-                } else {
-                    0.0
-                };
-                InitialPursuer::Polar {
-                    range: 700.0 - 150.0 * frac,
-                    angle: wrap_angle(-2.0 * PI * k as f64 / n as f64),
-                    bearing: 1.35,
-                }
-            })
-            .collect(),
-    )
 }
 
 #[cfg(test)]

@@ -2,7 +2,7 @@
 //! pursuers.
 //!
 //! The paper's target is stationary, and so are the built-in scenarios' unless they say
-//! otherwise. A [`TargetMotion`] (the `target_motion` keyword of [`crate::config::EnvConfig`],
+//! otherwise. A [`TargetMotion`] (the `target_motion` keyword of [`crate::env::config::EnvConfig`],
 //! or a scenario file's `[target_motion]` table) makes it move; speeds are given in units of
 //! the pursuers' speed v (dimensionless), so that a motion means the same chase whatever v is.
 //!
@@ -20,16 +20,16 @@
 //! Every motion is integrated exactly over a physics step of dt: the straight legs in closed
 //! form (the distance travelled is `speed v t` at time t, so a path does not accumulate
 //! rounding), the evasive target on the exact arc of its turn rate held over the step
-//! ([`crate::kinematics::advance`]), with the turn rate chosen at the start of the step from
+//! ([`crate::geometry::kinematics::advance`]), with the turn rate chosen at the start of the step from
 //! the pursuers' positions then, as the pursuers sense the target. [`TargetState::vx`] and
 //! [`TargetState::vy`] always hold the target's current velocity [m/s].
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{number, require_finite, EncircleError, Result};
-use crate::guidance::MAX_PARAM;
-use crate::kinematics::MAX_COORDINATE;
-use crate::kinematics::{advance, wrap_angle, PursuerState, TargetState};
+use crate::geometry::kinematics::MAX_COORDINATE;
+use crate::geometry::kinematics::{advance, wrap_angle, PursuerState, TargetState};
+use crate::laws::guidance::MAX_PARAM;
 
 /// Most waypoints a path may have.
 pub const MAX_WAYPOINTS: usize = 1024;

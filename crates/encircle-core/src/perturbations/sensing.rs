@@ -45,9 +45,9 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EncircleError, Result};
+use crate::geometry::kinematics::TargetState;
+use crate::geometry::neighbours::{colliding, precedes};
 use crate::geometry::{distance_squared, Relative};
-use crate::kinematics::TargetState;
-use crate::neighbours::{colliding, precedes};
 
 /// The sensing perturbations of an environment; all 0 (the default) is exact sensing. As the
 /// `[sensing]` table of a scenario file its keys are `range_std`, `bearing_std`, `dropout` and

@@ -73,7 +73,7 @@
 //!
 //! (derived in `docs/moving-target.md`). The feed-forward variant
 //! ([`GuidanceLaw::command_feedforward`], the `target_feedforward` keyword of
-//! [`crate::config::EnvConfig`]) puts these in place of the stationary ones: S_i uses the true
+//! [`crate::env::config::EnvConfig`]) puts these in place of the stationary ones: S_i uses the true
 //! e_i', the bracket's centripetal term becomes `-(v sin(sigma_i) - u_theta)^2 / r_iT`, its
 //! `lambda v cos(sigma_i)` becomes `-lambda e_i'`, and the repulsive term's rate uses the true
 //! e_i' as well, so that away from saturation S_i' = -K sign(S_i) holds for a constant-velocity
@@ -305,7 +305,7 @@ pub trait GuidanceLaw: Send + Sync + std::fmt::Debug {
     /// The command for pursuer `i` of a swarm whose geometry is `swarm` (one entry per
     /// pursuer, `active[j]` false for pursuers that take no part), given its nearest colliding
     /// pursuer's. Laws that need more than their own geometry and C_i, such as
-    /// [`crate::formation::CircularFormationLaw`], override it; the default is
+    /// [`crate::laws::formation::CircularFormationLaw`], override it; the default is
     /// [`GuidanceLaw::command`] on `swarm[i]`.
     fn command_in_swarm(
         &self,
@@ -318,7 +318,7 @@ pub trait GuidanceLaw: Send + Sync + std::fmt::Debug {
     }
     /// [`GuidanceLaw::command_in_swarm`] for a target moving at (`vx`, `vy`) [m/s] that the
     /// law knows: the target feed-forward (see the module docs). Only the sliding-mode laws
-    /// have a feed-forward variant; [`crate::config::EnvConfig::resolve`] refuses the option
+    /// have a feed-forward variant; [`crate::env::config::EnvConfig::resolve`] refuses the option
     /// for the others, whose default here is their ordinary command.
     fn command_feedforward(
         &self,
@@ -524,7 +524,7 @@ fn sliding_mode(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::{advance, PursuerState, TargetState};
+    use crate::geometry::kinematics::{advance, PursuerState, TargetState};
     use std::f64::consts::PI;
 
     fn rel(range: f64, bearing: f64) -> Relative {

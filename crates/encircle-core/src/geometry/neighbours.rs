@@ -393,7 +393,7 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::{PursuerState, TargetState};
+    use crate::geometry::kinematics::{PursuerState, TargetState};
     use std::f64::consts::PI;
 
     /// Pursuers placed by (range [m], polar angle about the target [rad]); heading is irrelevant
