@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import inspect
+import re
+
 import numpy as np
 import pytest
 
 import encircle
+from encircle import _native
 from encircle.exceptions import ConfigError, ShapeError
 
 
@@ -125,3 +129,39 @@ def test_analytic_batch_matches_single_runs():
     for e in range(3):
         traj = encircle.simulate(starts[e], params, steps=50)
         np.testing.assert_array_equal(env.core.states()[e], traj.states[-1])
+
+
+def test_the_outputs_table_drives_the_getters_and_the_infos():
+    """`output_names()` (the core's table) lists exactly the array attributes; each has the
+    shape its docstring (from the same table) begins with; the roles split the list; the
+    BatchEnv infos hold every output a step does not return itself."""
+    core = _native.EnvBatch(2, n_pursuers=3, neighbours=1)
+    core.reset(seed=0)
+    names = _native.EnvBatch.output_names()
+    getters = {
+        name
+        for name, attr in vars(_native.EnvBatch).items()
+        if inspect.isdatadescriptor(attr) and isinstance(getattr(core, name), np.ndarray)
+    }
+    assert sorted(getters) == sorted(names) and len(names) == 12
+    sizes = {"E": 2, "n": 3, "obs_dim": core.obs_dim}
+    for name in names:
+        doc = getattr(_native.EnvBatch, name).__doc__
+        shape = re.match(r"\(([^)]*)\) \S", doc)
+        assert shape, (name, doc)
+        dims = tuple(sizes[s.strip()] for s in shape.group(1).split(",") if s.strip())
+        array = getattr(core, name)
+        assert array.shape == dims, name
+        assert array.dtype in (np.float32, np.float64, np.bool_), name
+        assert getattr(core, name) is array, "a persistent buffer"
+        with pytest.raises(AttributeError):
+            setattr(core, name, array)
+    roles = [_native.EnvBatch.output_names(role) for role in ("step", "info", "episode")]
+    assert sorted(name for role in roles for name in role) == sorted(names)
+    assert roles[0] == ["obs", "rewards", "terminated", "truncated"]
+    with pytest.raises(ConfigError, match="role"):
+        _native.EnvBatch.output_names("infos")
+    env = encircle.BatchEnv(2, n_pursuers=3)
+    _, infos = env.reset(seed=0)
+    assert list(infos) == [name for name in names if name not in roles[0]]
+    assert all(infos[name] is getattr(env.core, name) for name in infos)

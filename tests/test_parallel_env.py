@@ -208,3 +208,14 @@ def test_state_and_record(tmp_path):
     assert (first[:40, :150] != last[:40, :150]).any()
     np.testing.assert_array_equal(first[-40:, :150], last[-40:, :150])
     assert (first[-10, 8:50] == 0).all()
+
+
+def test_infos_hold_the_engine_info_outputs_at_reset_and_step():
+    env = encircle_v1.parallel_env(n_pursuers=3)
+    keys = encircle._native.EnvBatch.output_names("info")
+    _, infos = env.reset(seed=1)
+    assert all(list(info) == keys for info in infos.values()) and len(infos) == 3
+    assert infos["pursuer_2"]["law_accel"] == env.core.law_accel[0, 2]
+    _, _, _, _, infos = env.step(dict.fromkeys(env.agents, np.zeros(1)))
+    assert all(list(info) == keys for info in infos.values()) and len(infos) == 3
+    assert infos["pursuer_1"]["min_distance"] == env.core.min_distance[0, 1]

@@ -56,7 +56,11 @@ use crate::neighbours::SearchMethod;
 use crate::reward::{DecisionOutcome, RewardWeights};
 use crate::trajectory::CHUNK_PURSUER_STEPS;
 
+mod outputs;
 pub mod snapshot;
+pub use outputs::{
+    EnvOutputs, OutputBuffers, OutputRole, OutputShape, OutputSpec, Outputs, OUTPUTS,
+};
 pub use snapshot::{SnapshotSetup, SNAPSHOT_VERSION};
 
 /// Largest |e_i / r_d| an observation reports: a pursuer farther out sees this value, so that
@@ -71,246 +75,44 @@ pub const fn obs_dim(k: usize) -> usize {
 /// Entries that `observe_target_velocity` appends to an observation.
 pub const TARGET_VELOCITY_ENTRIES: usize = 2;
 
-/// Where a reset or a step writes its results: flat, environment-major slices, overwritten by
-/// every call. Shapes are checked by every call ([`EnvBatch::check_outputs`]).
-#[derive(Debug)]
-pub struct Outputs<'a> {
-    /// (E, n, obs_dim) observations.
-    pub obs: &'a mut [f32],
-    /// (E, n) rewards of the last decision.
-    pub rewards: &'a mut [f32],
-    /// (E, n) terminated in the last decision.
-    pub terminated: &'a mut [bool],
-    /// (E, n) truncated in the last decision.
-    pub truncated: &'a mut [bool],
-    /// (E, n) still in the episode (after autoreset: in the new one).
-    pub alive: &'a mut [bool],
-    /// (E, n) collided in the last decision, with a pursuer or an obstacle.
-    pub collided: &'a mut [bool],
-    /// (E, n) closest approach to any other pursuer in the last decision [m]; +inf when no
-    /// pair came within the neighbour-search cell (>= r_s).
-    pub min_distance: &'a mut [f64],
-    /// (E, n) applied acceleration in the last physics step [m/s^2].
-    pub accel: &'a mut [f64],
-    /// (E, n) the law's acceleration at the state the next step starts from [m/s^2].
-    pub law_accel: &'a mut [f64],
-    /// (E, n) whether the actuator bound limited the controller in the last physics step.
-    pub saturated: &'a mut [bool],
-    /// (E,) whether the environment was reset by the last call.
-    pub reset_done: &'a mut [bool],
-    /// (E, n, obs_dim) the last observation of the episode that just ended; written only for
-    /// environments with `reset_done` in same-step autoreset (stale elsewhere).
-    pub final_obs: &'a mut [f32],
-}
-
-/// An owned set of output buffers, for Rust callers.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct OutputBuffers {
-    /// See [`Outputs::obs`].
-    pub obs: Vec<f32>,
-    /// See [`Outputs::rewards`].
-    pub rewards: Vec<f32>,
-    /// See [`Outputs::terminated`].
-    pub terminated: Vec<bool>,
-    /// See [`Outputs::truncated`].
-    pub truncated: Vec<bool>,
-    /// See [`Outputs::alive`].
-    pub alive: Vec<bool>,
-    /// See [`Outputs::collided`].
-    pub collided: Vec<bool>,
-    /// See [`Outputs::min_distance`].
-    pub min_distance: Vec<f64>,
-    /// See [`Outputs::accel`].
-    pub accel: Vec<f64>,
-    /// See [`Outputs::law_accel`].
-    pub law_accel: Vec<f64>,
-    /// See [`Outputs::saturated`].
-    pub saturated: Vec<bool>,
-    /// See [`Outputs::reset_done`].
-    pub reset_done: Vec<bool>,
-    /// See [`Outputs::final_obs`].
-    pub final_obs: Vec<f32>,
-}
-
 impl OutputBuffers {
     /// Buffers for `env`'s shapes.
     pub fn for_env(env: &EnvBatch) -> Self {
-        let (e, n, d) = (env.num_envs(), env.num_pursuers(), env.obs_dim());
-        Self {
-            obs: vec![0.0; e * n * d],
-            rewards: vec![0.0; e * n],
-            terminated: vec![false; e * n],
-            truncated: vec![false; e * n],
-            alive: vec![false; e * n],
-            collided: vec![false; e * n],
-            min_distance: vec![f64::INFINITY; e * n],
-            accel: vec![0.0; e * n],
-            law_accel: vec![0.0; e * n],
-            saturated: vec![false; e * n],
-            reset_done: vec![false; e],
-            final_obs: vec![0.0; e * n * d],
-        }
-    }
-
-    /// A copy of `out`.
-    pub fn copy_of(out: &Outputs<'_>) -> Self {
-        Self {
-            obs: out.obs.to_vec(),
-            rewards: out.rewards.to_vec(),
-            terminated: out.terminated.to_vec(),
-            truncated: out.truncated.to_vec(),
-            alive: out.alive.to_vec(),
-            collided: out.collided.to_vec(),
-            min_distance: out.min_distance.to_vec(),
-            accel: out.accel.to_vec(),
-            law_accel: out.law_accel.to_vec(),
-            saturated: out.saturated.to_vec(),
-            reset_done: out.reset_done.to_vec(),
-            final_obs: out.final_obs.to_vec(),
-        }
-    }
-
-    /// Copies the buffers into `out`, which must have the same shapes.
-    pub fn copy_into(&self, out: &mut Outputs<'_>) {
-        out.obs.copy_from_slice(&self.obs);
-        out.rewards.copy_from_slice(&self.rewards);
-        out.terminated.copy_from_slice(&self.terminated);
-        out.truncated.copy_from_slice(&self.truncated);
-        out.alive.copy_from_slice(&self.alive);
-        out.collided.copy_from_slice(&self.collided);
-        out.min_distance.copy_from_slice(&self.min_distance);
-        out.accel.copy_from_slice(&self.accel);
-        out.law_accel.copy_from_slice(&self.law_accel);
-        out.saturated.copy_from_slice(&self.saturated);
-        out.reset_done.copy_from_slice(&self.reset_done);
-        out.final_obs.copy_from_slice(&self.final_obs);
-    }
-
-    /// The buffers as [`Outputs`].
-    pub fn view(&mut self) -> Outputs<'_> {
-        Outputs {
-            obs: &mut self.obs,
-            rewards: &mut self.rewards,
-            terminated: &mut self.terminated,
-            truncated: &mut self.truncated,
-            alive: &mut self.alive,
-            collided: &mut self.collided,
-            min_distance: &mut self.min_distance,
-            accel: &mut self.accel,
-            law_accel: &mut self.law_accel,
-            saturated: &mut self.saturated,
-            reset_done: &mut self.reset_done,
-            final_obs: &mut self.final_obs,
-        }
+        Self::new(env.num_envs(), env.num_pursuers(), env.obs_dim())
     }
 }
 
-/// One environment's world, state and output slices: what its share of a pass touches.
+/// One environment's world, state and outputs: what its share of a pass touches.
 struct Slot<'a> {
     world: &'a mut World,
     alive: &'a mut [bool],
     elapsed: &'a mut u32,
     actions: &'a [f64],
     effort_before: &'a mut [f64],
-    obs: &'a mut [f32],
-    rewards: &'a mut [f32],
-    terminated: &'a mut [bool],
-    truncated: &'a mut [bool],
-    out_alive: &'a mut [bool],
-    collided: &'a mut [bool],
-    min_distance: &'a mut [f64],
-    accel: &'a mut [f64],
-    law_accel: &'a mut [f64],
-    saturated: &'a mut [bool],
-    reset_done: &'a mut bool,
-    final_obs: &'a mut [f32],
+    out: EnvOutputs<'a>,
 }
 
-/// Every environment's [`Slot`], in order: one zip over the world list and the flat
-/// buffers, written once for both the sequential iterators and rayon's (the method names
-/// are the only difference).
+/// Every environment's [`Slot`], in order: one zip over the world list, the batch's state and
+/// the outputs' shares ([`Outputs::per_env`]), written once for both the sequential iterators
+/// and rayon's (the method names are the only difference).
 macro_rules! slots {
-    ($iter_mut:ident, $chunks:ident, $chunks_mut:ident, $worlds:expr, $alive:expr,
-     $elapsed:expr, $actions:expr, $effort:expr, $out:expr, $n:expr, $d:expr) => {
+    ($iter_mut:ident, $chunks:ident, $chunks_mut:ident, $per_env:ident, $worlds:expr,
+     $alive:expr, $elapsed:expr, $actions:expr, $effort:expr, $out:expr, $n:expr, $d:expr) => {
         $worlds
             .$iter_mut()
             .zip($alive.$chunks_mut($n))
             .zip($elapsed.$iter_mut())
             .zip($actions.$chunks($n))
             .zip($effort.$chunks_mut($n))
-            .zip($out.obs.$chunks_mut($n * $d))
-            .zip($out.rewards.$chunks_mut($n))
-            .zip($out.terminated.$chunks_mut($n))
-            .zip($out.truncated.$chunks_mut($n))
-            .zip($out.alive.$chunks_mut($n))
-            .zip($out.collided.$chunks_mut($n))
-            .zip($out.min_distance.$chunks_mut($n))
-            .zip($out.accel.$chunks_mut($n))
-            .zip($out.law_accel.$chunks_mut($n))
-            .zip($out.saturated.$chunks_mut($n))
-            .zip($out.reset_done.$iter_mut())
-            .zip($out.final_obs.$chunks_mut($n * $d))
+            .zip($out.$per_env($n, $d))
             .map(
-                |(
-                    (
-                        (
-                            (
-                                (
-                                    (
-                                        (
-                                            (
-                                                (
-                                                    (
-                                                        (
-                                                            (
-                                                                (
-                                                                    (
-                                                                        ((world, alive), elapsed),
-                                                                        actions,
-                                                                    ),
-                                                                    effort_before,
-                                                                ),
-                                                                obs,
-                                                            ),
-                                                            rewards,
-                                                        ),
-                                                        terminated,
-                                                    ),
-                                                    truncated,
-                                                ),
-                                                out_alive,
-                                            ),
-                                            collided,
-                                        ),
-                                        min_distance,
-                                    ),
-                                    accel,
-                                ),
-                                law_accel,
-                            ),
-                            saturated,
-                        ),
-                        reset_done,
-                    ),
-                    final_obs,
-                )| Slot {
+                |(((((world, alive), elapsed), actions), effort_before), out)| Slot {
                     world,
                     alive,
                     elapsed,
                     actions,
                     effort_before,
-                    obs,
-                    rewards,
-                    terminated,
-                    truncated,
-                    out_alive,
-                    collided,
-                    min_distance,
-                    accel,
-                    law_accel,
-                    saturated,
-                    reset_done,
-                    final_obs,
+                    out,
                 },
             )
     };
@@ -365,11 +167,11 @@ impl Slot<'_> {
         self.world.restart(pass.scenario, &pass.stepper);
         // The schedule's joiners are not in the episode until they join.
         self.alive.copy_from_slice(self.world.active());
-        self.out_alive.copy_from_slice(self.alive);
+        self.out.alive.copy_from_slice(self.alive);
         *self.elapsed = 0;
-        *self.reset_done = true;
-        write_observations(self.world, &pass.params, pass.observation, self.obs);
-        self.law_accel.copy_from_slice(self.world.law_accel());
+        *self.out.reset_done = true;
+        write_observations(self.world, &pass.params, pass.observation, self.out.obs);
+        self.out.law_accel.copy_from_slice(self.world.law_accel());
     }
 
     /// Physics steps `steps` of one decision of this environment; after the last, rewards,
@@ -387,15 +189,15 @@ impl Slot<'_> {
             return;
         }
         let entered = self.world.entered_before_decision();
-        *self.reset_done = false;
+        *self.out.reset_done = false;
         *self.elapsed += 1;
         self.finish(pass, entered);
-        self.out_alive.copy_from_slice(self.alive);
-        self.accel.copy_from_slice(self.world.accel());
-        self.saturated.copy_from_slice(self.world.saturated());
-        self.law_accel.copy_from_slice(self.world.law_accel());
-        write_observations(self.world, &pass.params, pass.observation, self.obs);
-        for (i, &terminated) in self.terminated.iter().enumerate() {
+        self.out.alive.copy_from_slice(self.alive);
+        self.out.accel.copy_from_slice(self.world.accel());
+        self.out.saturated.copy_from_slice(self.world.saturated());
+        self.out.law_accel.copy_from_slice(self.world.law_accel());
+        write_observations(self.world, &pass.params, pass.observation, self.out.obs);
+        for (i, &terminated) in self.out.terminated.iter().enumerate() {
             if terminated {
                 self.world.deactivate(i);
             }
@@ -403,7 +205,7 @@ impl Slot<'_> {
         let over =
             !self.alive.iter().any(|&a| a) && !self.world.schedule().joins_pending(pass.schedule);
         if pass.autoreset && over {
-            self.final_obs.copy_from_slice(self.obs);
+            self.out.final_obs.copy_from_slice(self.out.obs);
             // The finished decision's rewards and flags stay; only the episode restarts.
             self.begin_episode(pass);
         }
@@ -418,42 +220,43 @@ impl Slot<'_> {
         let truncating = *self.elapsed >= pass.max_steps;
         let mut any_collision = false;
         for i in 0..self.alive.len() {
-            self.min_distance[i] = world.step_min_distance()[i];
-            self.collided[i] = self.alive[i]
-                && (self.min_distance[i] < pass.collision_radius || world.step_obstacle_hit()[i]);
-            any_collision |= self.collided[i];
+            self.out.min_distance[i] = world.step_min_distance()[i];
+            self.out.collided[i] = self.alive[i]
+                && (self.out.min_distance[i] < pass.collision_radius
+                    || world.step_obstacle_hit()[i]);
+            any_collision |= self.out.collided[i];
         }
         for i in 0..self.alive.len() {
             if !self.alive[i] {
-                self.rewards[i] = 0.0;
-                self.terminated[i] = false;
+                self.out.rewards[i] = 0.0;
+                self.out.terminated[i] = false;
                 // A joiner enters the episode with this decision's outputs (and leaves it at
                 // once if the episode truncates now).
                 let joined = i >= entered && world.active()[i];
-                self.truncated[i] = joined && truncating;
+                self.out.truncated[i] = joined && truncating;
                 self.alive[i] = joined && !truncating;
                 continue;
             }
             let outcome = DecisionOutcome {
                 abs_range_error: world.relative()[i].range_error(p.radius).abs(),
                 radius: p.radius,
-                collided: self.collided[i],
+                collided: self.out.collided[i],
                 mean_sq_accel: (world.metrics()[i].effort_l2 - self.effort_before[i])
                     / pass.decision_time
                     / a2,
-                min_distance: self.min_distance[i],
+                min_distance: self.out.min_distance[i],
             };
-            self.rewards[i] = pass.weights.reward(&outcome) as f32;
+            self.out.rewards[i] = pass.weights.reward(&outcome) as f32;
             // A pursuer that the schedule removed in this decision is terminated too.
             let left = !world.active()[i];
-            self.terminated[i] = left
+            self.out.terminated[i] = left
                 || match pass.on_collision {
-                    CollisionPolicy::Terminate => self.collided[i],
+                    CollisionPolicy::Terminate => self.out.collided[i],
                     CollisionPolicy::EndEpisode => any_collision,
                     CollisionPolicy::Penalize => false,
                 };
-            self.truncated[i] = truncating && !self.terminated[i];
-            self.alive[i] = !(self.terminated[i] || self.truncated[i]);
+            self.out.truncated[i] = truncating && !self.out.terminated[i];
+            self.alive[i] = !(self.out.terminated[i] || self.out.truncated[i]);
         }
     }
 }
@@ -561,26 +364,7 @@ impl EnvBatch {
 
     /// Checks that `out` has this batch's shapes.
     pub fn check_outputs(&self, out: &Outputs<'_>) -> Result<()> {
-        let (e, n, d) = (self.num_envs(), self.num_pursuers(), self.obs_dim());
-        let shape = format!("({e}, {n})");
-        let obs_shape = format!("({e}, {n}, {d})");
-        require_len("obs", out.obs.len(), e * n * d, &obs_shape)?;
-        require_len("final_obs", out.final_obs.len(), e * n * d, &obs_shape)?;
-        require_len("reset_done", out.reset_done.len(), e, &format!("({e},)"))?;
-        for (name, len) in [
-            ("rewards", out.rewards.len()),
-            ("terminated", out.terminated.len()),
-            ("truncated", out.truncated.len()),
-            ("alive", out.alive.len()),
-            ("collided", out.collided.len()),
-            ("min_distance", out.min_distance.len()),
-            ("accel", out.accel.len()),
-            ("law_accel", out.law_accel.len()),
-            ("saturated", out.saturated.len()),
-        ] {
-            require_len(name, len, e * n, &shape)?;
-        }
-        Ok(())
+        out.check_shapes(self.num_envs(), self.num_pursuers(), self.obs_dim())
     }
 
     fn check_env(&self, e: usize) -> Result<()> {
@@ -609,14 +393,9 @@ impl EnvBatch {
         }
         self.unfinished[e] = false;
         let (n, d) = (self.num_pursuers(), self.obs_dim());
-        let (agents, rows) = (e * n..(e + 1) * n, e * n * d..(e + 1) * n * d);
-        out.rewards[agents.clone()].fill(0.0);
-        out.terminated[agents.clone()].fill(false);
-        out.truncated[agents.clone()].fill(false);
-        out.collided[agents.clone()].fill(false);
-        out.saturated[agents.clone()].fill(false);
-        out.accel[agents.clone()].fill(0.0);
-        out.min_distance[agents.clone()].fill(f64::INFINITY);
+        let agents = e * n..(e + 1) * n;
+        let mut env_out = out.env(e, n, d);
+        env_out.clear();
         let (worlds, stepper, _) = self.sim.split_mut();
         let pass = Pass::new(&self.config, &self.resolved, self.options, stepper);
         Slot {
@@ -624,19 +403,8 @@ impl EnvBatch {
             alive: &mut self.alive[agents.clone()],
             elapsed: &mut self.elapsed[e],
             actions: &self.actions[agents.clone()],
-            effort_before: &mut self.effort_before[agents.clone()],
-            obs: &mut out.obs[rows.clone()],
-            rewards: &mut out.rewards[agents.clone()],
-            terminated: &mut out.terminated[agents.clone()],
-            truncated: &mut out.truncated[agents.clone()],
-            out_alive: &mut out.alive[agents.clone()],
-            collided: &mut out.collided[agents.clone()],
-            min_distance: &mut out.min_distance[agents.clone()],
-            accel: &mut out.accel[agents.clone()],
-            law_accel: &mut out.law_accel[agents.clone()],
-            saturated: &mut out.saturated[agents],
-            reset_done: &mut out.reset_done[e],
-            final_obs: &mut out.final_obs[rows],
+            effort_before: &mut self.effort_before[agents],
+            out: env_out,
         }
         .begin_episode(&pass);
         Ok(())
@@ -733,6 +501,7 @@ impl EnvBatch {
                     par_iter_mut,
                     par_chunks,
                     par_chunks_mut,
+                    par_per_env,
                     worlds,
                     alive,
                     elapsed,
@@ -748,6 +517,7 @@ impl EnvBatch {
                 iter_mut,
                 chunks,
                 chunks_mut,
+                per_env,
                 worlds,
                 alive,
                 elapsed,

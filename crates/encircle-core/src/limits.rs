@@ -279,11 +279,15 @@ mod tests {
             + size_of::<crate::guidance::Command>()
             + size_of::<AgentMetrics>()
             + 6 * size_of::<u32>();
-        // The RL layer and the binding's copy: two observations, reward, four flags, three f64
-        // outputs, and the layer's own actions and effort.
+        // The RL layer and the binding's copy: every output of the table (one of an
+        // environment's counted per pursuer, an upper bound), and the layer's own actions and
+        // effort.
         let d = crate::env::obs_dim(crate::config::MAX_NEIGHBOURS)
             + crate::env::TARGET_VELOCITY_ENTRIES;
-        let outputs = 2 * d * size_of::<f32>() + size_of::<f32>() + 4 + 3 * f64s;
+        let outputs: usize = crate::env::OUTPUTS
+            .iter()
+            .map(|o| o.shape.per_env(1, d) * o.element_bytes)
+            .sum();
         let rl = outputs + 2 * f64s;
         let binding = outputs + f64s;
         let total = world + rl + binding;

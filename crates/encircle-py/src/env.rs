@@ -4,11 +4,10 @@
 use std::sync::{Mutex, MutexGuard, TryLockError};
 
 use encircle_core::config::{AutoReset, EnvConfig, RunOptions};
-use encircle_core::env::{EnvBatch, Outputs};
+use encircle_core::env::{EnvBatch, OutputRole, Outputs, OUTPUTS};
 use encircle_core::EncircleError;
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadwriteArray,
-    PyUntypedArrayMethods,
+    IntoPyArray, PyArray2, PyArray3, PyArrayMethods, PyReadwriteArray, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
@@ -23,76 +22,95 @@ use crate::error::{
 use crate::params::PyGuidanceParams;
 use crate::scenario::PyScenario;
 
-/// Output buffers handed to Python once and overwritten in place by every reset and step.
-struct Buffers {
-    obs: Py<PyArray3<f32>>,
-    rewards: Py<PyArray2<f32>>,
-    terminated: Py<PyArray2<bool>>,
-    truncated: Py<PyArray2<bool>>,
-    alive: Py<PyArray2<bool>>,
-    collided: Py<PyArray2<bool>>,
-    min_distance: Py<PyArray2<f64>>,
-    accel: Py<PyArray2<f64>>,
-    law_accel: Py<PyArray2<f64>>,
-    saturated: Py<PyArray2<bool>>,
-    reset_done: Py<PyArray1<bool>>,
-    final_obs: Py<PyArray3<f32>>,
-    /// (E, n, 3) states, filled when `states()` is called.
-    states: Py<PyArray3<f64>>,
+/// The dimension of an output's numpy array.
+macro_rules! output_dim {
+    (PerPursuer) => {
+        numpy::Ix2
+    };
+    (PerEnv) => {
+        numpy::Ix1
+    };
+    (PerObservation) => {
+        numpy::Ix3
+    };
 }
 
-/// The numpy buffers borrowed for writing, for the duration of one call.
-struct Borrowed<'py> {
-    obs: PyReadwriteArray<'py, f32, numpy::Ix3>,
-    rewards: PyReadwriteArray<'py, f32, numpy::Ix2>,
-    terminated: PyReadwriteArray<'py, bool, numpy::Ix2>,
-    truncated: PyReadwriteArray<'py, bool, numpy::Ix2>,
-    alive: PyReadwriteArray<'py, bool, numpy::Ix2>,
-    collided: PyReadwriteArray<'py, bool, numpy::Ix2>,
-    min_distance: PyReadwriteArray<'py, f64, numpy::Ix2>,
-    accel: PyReadwriteArray<'py, f64, numpy::Ix2>,
-    law_accel: PyReadwriteArray<'py, f64, numpy::Ix2>,
-    saturated: PyReadwriteArray<'py, bool, numpy::Ix2>,
-    reset_done: PyReadwriteArray<'py, bool, numpy::Ix1>,
-    final_obs: PyReadwriteArray<'py, f32, numpy::Ix3>,
+/// The shape of an output's numpy array for `e` environments, `n` pursuers and observations
+/// of length `d`.
+macro_rules! output_shape {
+    (PerPursuer, $e:expr, $n:expr, $d:expr) => {
+        [$e, $n]
+    };
+    (PerEnv, $e:expr, $n:expr, $d:expr) => {
+        [$e]
+    };
+    (PerObservation, $e:expr, $n:expr, $d:expr) => {
+        [$e, $n, $d]
+    };
 }
 
-impl Buffers {
-    fn new(py: Python<'_>, e: usize, n: usize, d: usize) -> Self {
-        Self {
-            obs: PyArray3::zeros(py, [e, n, d], false).unbind(),
-            rewards: PyArray2::zeros(py, [e, n], false).unbind(),
-            terminated: PyArray2::zeros(py, [e, n], false).unbind(),
-            truncated: PyArray2::zeros(py, [e, n], false).unbind(),
-            alive: PyArray2::zeros(py, [e, n], false).unbind(),
-            collided: PyArray2::zeros(py, [e, n], false).unbind(),
-            min_distance: PyArray2::zeros(py, [e, n], false).unbind(),
-            accel: PyArray2::zeros(py, [e, n], false).unbind(),
-            law_accel: PyArray2::zeros(py, [e, n], false).unbind(),
-            saturated: PyArray2::zeros(py, [e, n], false).unbind(),
-            reset_done: PyArray1::zeros(py, e, false).unbind(),
-            final_obs: PyArray3::zeros(py, [e, n, d], false).unbind(),
-            states: PyArray3::zeros(py, [e, n, 3], false).unbind(),
+/// The class with one numpy buffer and getter per output of the core's table, and the
+/// buffers borrowed as the core's [`Outputs`] (`encircle_core::for_each_output!` hands the
+/// outputs in).
+macro_rules! env_batch_class {
+    ($($name:ident: $ty:ty, $shape:ident, $doc:expr;)+) => {
+        /// E environments of n pursuers as one RL environment (see `encircle.BatchEnv` for the
+        /// documented Python API). Outputs are attributes holding numpy arrays that every
+        /// `reset` and `step` overwrites in place (`output_names()` lists them).
+        ///
+        /// Frozen, with the engine behind a lock that every call holds to its end (also while
+        /// the GIL is released): a call from a second thread meanwhile gets
+        /// `ConcurrentUseError` at once, where a mutable pyclass would raise pyo3's untyped
+        /// "Already borrowed".
+        #[pyclass(name = "EnvBatch", module = "encircle._native", frozen)]
+        pub struct PyEnvBatch {
+            engine: Mutex<Engine>,
+            /// (E, n, 3) states, filled when `states()` is called.
+            states: Py<PyArray3<f64>>,
+            $(
+                #[doc = $doc]
+                #[pyo3(get)]
+                $name: Py<numpy::PyArray<$ty, output_dim!($shape)>>,
+            )+
         }
-    }
 
-    fn borrow<'py>(&self, py: Python<'py>) -> PyResult<Borrowed<'py>> {
-        Ok(Borrowed {
-            obs: writable(py, &self.obs, "obs")?,
-            rewards: writable(py, &self.rewards, "rewards")?,
-            terminated: writable(py, &self.terminated, "terminated")?,
-            truncated: writable(py, &self.truncated, "truncated")?,
-            alive: writable(py, &self.alive, "alive")?,
-            collided: writable(py, &self.collided, "collided")?,
-            min_distance: writable(py, &self.min_distance, "min_distance")?,
-            accel: writable(py, &self.accel, "accel")?,
-            law_accel: writable(py, &self.law_accel, "law_accel")?,
-            saturated: writable(py, &self.saturated, "saturated")?,
-            reset_done: writable(py, &self.reset_done, "reset_done")?,
-            final_obs: writable(py, &self.final_obs, "final_obs")?,
-        })
-    }
+        /// The numpy buffers borrowed for writing, for the duration of one call.
+        struct Borrowed<'py> {
+            $( $name: PyReadwriteArray<'py, $ty, output_dim!($shape)>, )+
+        }
+
+        impl PyEnvBatch {
+            /// A batch built for `inner`, with fresh output buffers handed to Python once and
+            /// overwritten in place by every reset and step.
+            fn wrap(py: Python<'_>, inner: EnvBatch) -> Self {
+                let (e, n, d) = (inner.num_envs(), inner.num_pursuers(), inner.obs_dim());
+                let actions = vec![0.0; e * n];
+                Self {
+                    engine: Mutex::new(Engine { inner, actions }),
+                    states: PyArray3::zeros(py, [e, n, 3], false).unbind(),
+                    $(
+                        $name: numpy::PyArray::zeros(py, output_shape!($shape, e, n, d), false)
+                            .unbind(),
+                    )+
+                }
+            }
+
+            /// The output buffers borrowed for writing.
+            fn borrow<'py>(&self, py: Python<'py>) -> PyResult<Borrowed<'py>> {
+                Ok(Borrowed { $( $name: writable(py, &self.$name, stringify!($name))?, )+ })
+            }
+        }
+
+        impl Borrowed<'_> {
+            /// The buffers as the core's output slices (they are C-contiguous: we made them).
+            fn outputs(&mut self) -> PyResult<Outputs<'_>> {
+                Ok(Outputs { $( $name: self.$name.as_slice_mut()?, )+ })
+            }
+        }
+    };
 }
+
+encircle_core::for_each_output!(env_batch_class);
 
 /// Output buffer `name` borrowed for writing. A caller that set `flags.writeable = False` on
 /// it gets `ConfigError` rather than its writeability back: the flag says the caller relies
@@ -109,44 +127,11 @@ fn writable<'py, T: numpy::Element, D: numpy::ndarray::Dimension>(
     })
 }
 
-impl Borrowed<'_> {
-    /// The buffers as the core's output slices (they are C-contiguous: we made them).
-    fn outputs(&mut self) -> PyResult<Outputs<'_>> {
-        Ok(Outputs {
-            obs: self.obs.as_slice_mut()?,
-            rewards: self.rewards.as_slice_mut()?,
-            terminated: self.terminated.as_slice_mut()?,
-            truncated: self.truncated.as_slice_mut()?,
-            alive: self.alive.as_slice_mut()?,
-            collided: self.collided.as_slice_mut()?,
-            min_distance: self.min_distance.as_slice_mut()?,
-            accel: self.accel.as_slice_mut()?,
-            law_accel: self.law_accel.as_slice_mut()?,
-            saturated: self.saturated.as_slice_mut()?,
-            reset_done: self.reset_done.as_slice_mut()?,
-            final_obs: self.final_obs.as_slice_mut()?,
-        })
-    }
-}
-
 /// What a call reads or changes besides the numpy buffers: the engine and the persistent
 /// action buffer.
 struct Engine {
     inner: EnvBatch,
     actions: Vec<f64>,
-}
-
-/// E environments of n pursuers as one RL environment (see `encircle.BatchEnv` for the
-/// documented Python API). Outputs are attributes holding numpy arrays that every `reset` and
-/// `step` overwrites in place.
-///
-/// Frozen, with the engine behind a lock that every call holds to its end (also while the GIL
-/// is released): a call from a second thread meanwhile gets `ConcurrentUseError` at once,
-/// where a mutable pyclass would raise pyo3's untyped "Already borrowed".
-#[pyclass(name = "EnvBatch", module = "encircle._native", frozen)]
-pub struct PyEnvBatch {
-    engine: Mutex<Engine>,
-    buffers: Buffers,
 }
 
 impl PyEnvBatch {
@@ -162,20 +147,10 @@ impl PyEnvBatch {
         }
     }
 
-    /// A batch built for `inner`, with fresh output buffers.
-    fn wrap(py: Python<'_>, inner: EnvBatch) -> Self {
-        let buffers = Buffers::new(py, inner.num_envs(), inner.num_pursuers(), inner.obs_dim());
-        let actions = vec![0.0; inner.num_envs() * inner.num_pursuers()];
-        Self {
-            engine: Mutex::new(Engine { inner, actions }),
-            buffers,
-        }
-    }
-
     /// Restores `data` into this batch and its buffers.
     fn restore_from(&self, py: Python<'_>, data: &[u8]) -> PyResult<()> {
         let mut engine = self.engine()?;
-        let mut borrowed = self.buffers.borrow(py)?;
+        let mut borrowed = self.borrow(py)?;
         let mut out = borrowed.outputs()?;
         let inner = &mut engine.inner;
         detached(py, move || inner.restore(data, &mut out))
@@ -256,7 +231,7 @@ impl PyEnvBatch {
     /// metrics, episode flags, the last outputs and the configuration (a versioned format).
     fn snapshot<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
         let engine = self.engine()?;
-        let mut borrowed = self.buffers.borrow(py)?;
+        let mut borrowed = self.borrow(py)?;
         let out = borrowed.outputs()?;
         let inner = &engine.inner;
         let bytes = detached(py, move || inner.snapshot(&out))?;
@@ -311,7 +286,7 @@ impl PyEnvBatch {
     fn reset(&self, py: Python<'_>, seed: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
         let mut engine = self.engine()?;
         let seeds = parse_seeds(seed, engine.inner.num_envs())?;
-        let mut borrowed = self.buffers.borrow(py)?;
+        let mut borrowed = self.borrow(py)?;
         let mut out = borrowed.outputs()?;
         let inner = &mut engine.inner;
         // One environment's reset is bounded (`limits::MAX_PURSUERS`): Ctrl-C is answered
@@ -337,7 +312,7 @@ impl PyEnvBatch {
     ) -> PyResult<()> {
         let mut engine = self.engine()?;
         let env = env_index(&engine.inner, env)?;
-        let mut borrowed = self.buffers.borrow(py)?;
+        let mut borrowed = self.borrow(py)?;
         let mut out = borrowed.outputs()?;
         let inner = &mut engine.inner;
         detached(py, move || {
@@ -379,7 +354,7 @@ impl PyEnvBatch {
                 true
             }
         };
-        let mut borrowed = self.buffers.borrow(py)?;
+        let mut borrowed = self.borrow(py)?;
         let mut out = borrowed.outputs()?;
         let Engine { inner, actions } = &mut *engine;
         let buffer = &*actions;
@@ -392,7 +367,7 @@ impl PyEnvBatch {
     /// refilled by each call.
     fn states(&self, py: Python<'_>) -> PyResult<Py<PyArray3<f64>>> {
         let engine = self.engine()?;
-        let mut array = writable(py, &self.buffers.states, "states()")?;
+        let mut array = writable(py, &self.states, "states()")?;
         let flat = array.as_slice_mut()?;
         for (w, rows) in engine
             .inner
@@ -405,7 +380,7 @@ impl PyEnvBatch {
                 row.copy_from_slice(&[w.x()[i], w.y()[i], w.heading()[i]]);
             }
         }
-        Ok(self.buffers.states.clone_ref(py))
+        Ok(self.states.clone_ref(py))
     }
 
     /// Target position [m] of environment `env`.
@@ -637,52 +612,26 @@ impl PyEnvBatch {
             .map(|m| m.name())
             .collect())
     }
-    #[getter]
-    fn obs(&self, py: Python<'_>) -> Py<PyArray3<f32>> {
-        self.buffers.obs.clone_ref(py)
-    }
-    #[getter]
-    fn rewards(&self, py: Python<'_>) -> Py<PyArray2<f32>> {
-        self.buffers.rewards.clone_ref(py)
-    }
-    #[getter]
-    fn terminated(&self, py: Python<'_>) -> Py<PyArray2<bool>> {
-        self.buffers.terminated.clone_ref(py)
-    }
-    #[getter]
-    fn truncated(&self, py: Python<'_>) -> Py<PyArray2<bool>> {
-        self.buffers.truncated.clone_ref(py)
-    }
-    #[getter]
-    fn alive(&self, py: Python<'_>) -> Py<PyArray2<bool>> {
-        self.buffers.alive.clone_ref(py)
-    }
-    #[getter]
-    fn collided(&self, py: Python<'_>) -> Py<PyArray2<bool>> {
-        self.buffers.collided.clone_ref(py)
-    }
-    #[getter]
-    fn min_distance(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
-        self.buffers.min_distance.clone_ref(py)
-    }
-    #[getter]
-    fn accel(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
-        self.buffers.accel.clone_ref(py)
-    }
-    #[getter]
-    fn law_accel(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
-        self.buffers.law_accel.clone_ref(py)
-    }
-    #[getter]
-    fn saturated(&self, py: Python<'_>) -> Py<PyArray2<bool>> {
-        self.buffers.saturated.clone_ref(py)
-    }
-    #[getter]
-    fn reset_done(&self, py: Python<'_>) -> Py<PyArray1<bool>> {
-        self.buffers.reset_done.clone_ref(py)
-    }
-    #[getter]
-    fn final_obs(&self, py: Python<'_>) -> Py<PyArray3<f32>> {
-        self.buffers.final_obs.clone_ref(py)
+
+    /// The names of the output arrays (attributes of the same names), in the core's table
+    /// order; with `role`, only those of that role: "step" (returned by a step: obs, rewards,
+    /// terminated, truncated), "info" (per-pursuer diagnostics every front puts in its infos)
+    /// or "episode" (the batch's episode bookkeeping).
+    #[staticmethod]
+    #[pyo3(signature = (role=None))]
+    fn output_names(role: Option<&str>) -> PyEncircleResult<Vec<&'static str>> {
+        if let Some(r) = role.filter(|r| !OutputRole::NAMES.contains(r)) {
+            return Err(EncircleError::invalid(
+                "role",
+                format!("{r:?}"),
+                &format!("must be None or one of {:?}", OutputRole::NAMES),
+            )
+            .into());
+        }
+        Ok(OUTPUTS
+            .iter()
+            .filter(|o| role.is_none_or(|r| o.role.name() == r))
+            .map(|o| o.name)
+            .collect())
     }
 }

@@ -29,11 +29,20 @@ from typing import Any
 
 import numpy as np
 
+from encircle import _native
 from encircle.config import EnvConfig
 from encircle.envs.actions import real_actions
 from encircle.envs.engine import EngineFront, engine_snapshot
 
 __all__ = ["BatchEnv"]
+
+#: The keys of the infos of ``reset`` and ``step``: every output of the engine that ``step``
+#: does not return itself, in the core's table order (``EnvBatch.output_names()``).
+INFO_OUTPUTS = tuple(
+    name
+    for name in _native.EnvBatch.output_names()
+    if name not in _native.EnvBatch.output_names("step")
+)
 
 
 class BatchEnv(EngineFront):
@@ -88,16 +97,7 @@ class BatchEnv(EngineFront):
 
     def _infos(self) -> dict[str, Any]:
         c = self._core
-        return {
-            "alive": c.alive,
-            "collided": c.collided,
-            "min_distance": c.min_distance,
-            "accel": c.accel,
-            "law_accel": c.law_accel,
-            "saturated": c.saturated,
-            "reset_done": c.reset_done,
-            "final_obs": c.final_obs,
-        }
+        return {name: getattr(c, name) for name in INFO_OUTPUTS}
 
     def state_dict(self) -> dict[str, Any]:
         """The state of every environment, ``{"engine": bytes}`` (see the module docstring)."""

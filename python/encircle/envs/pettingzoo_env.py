@@ -26,6 +26,10 @@ __all__ = ["EncircleParallelEnv"]
 
 RENDER_FPS = 20
 
+#: The keys of every agent's infos (besides "left" with a schedule): the engine's per-pursuer
+#: diagnostics, in the core's table order (``EnvBatch.output_names("info")``).
+INFO_OUTPUTS = tuple(_native.EnvBatch.output_names("info"))
+
 
 class EncircleParallelEnv(ParallelEnv, EzPickle, EngineFront):
     """See ``help(encircle.parallel_env)`` for spaces, reward, termination and arguments."""
@@ -55,18 +59,9 @@ class EncircleParallelEnv(ParallelEnv, EzPickle, EngineFront):
         self._actions = np.zeros((1, n))
         c = self._core
         # Row views of the engine's output buffers, which every step and restore writes in
-        # place: fetching them once saves nine attribute look-ups per step.
-        self._outputs = (
-            c.obs[0],
-            c.rewards[0],
-            c.terminated[0],
-            c.truncated[0],
-            c.collided[0],
-            c.min_distance[0],
-            c.accel[0],
-            c.law_accel[0],
-            c.saturated[0],
-        )
+        # place: fetching them once saves attribute look-ups per step.
+        self._outputs = (c.obs[0], c.rewards[0], c.terminated[0], c.truncated[0])
+        self._info_rows = {name: getattr(c, name)[0] for name in INFO_OUTPUTS}
         self.observation_spaces = dict.fromkeys(self.possible_agents, space)
         self.action_spaces = dict.fromkeys(self.possible_agents, action)
         self.state_space = state_space(n)
@@ -98,18 +93,10 @@ class EncircleParallelEnv(ParallelEnv, EzPickle, EngineFront):
             self._renderer.reset()
         obs = self._core.obs[0].copy()
         observations = {a: obs[self._index[a]] for a in self.agents}
-        # The step infos' keys, at the episode's start: nothing applied, nobody near yet.
-        law = self._core.law_accel[0].tolist()
-        infos = {
-            a: {
-                "law_accel": law[i],
-                "accel": 0.0,
-                "saturated": False,
-                "collided": False,
-                "min_distance": float("inf"),
-            }
-            for a, i in ((a, self._index[a]) for a in self.agents)
-        }
+        # The step infos, at the episode's start: the reset cleared what the last decision
+        # wrote (nothing applied, nobody near yet) and wrote the law's command.
+        values = self._info_values()
+        infos = {a: {name: v[self._index[a]] for name, v in values.items()} for a in self.agents}
         if self._scheduled:
             for info in infos.values():
                 info["left"] = False
@@ -173,7 +160,8 @@ class EncircleParallelEnv(ParallelEnv, EzPickle, EngineFront):
         # here, because the next step overwrites the buffer and a caller may keep them.
         obs_out, *rest = self._outputs
         obs = obs_out.copy()
-        rew, term, trunc, coll, dist, accel, law, sat = (x.tolist() for x in rest)
+        rew, term, trunc = (x.tolist() for x in rest)
+        values = self._info_values()
         left, agents = None, [a for a in self.agents if a in live]
         if self._scheduled:
             left, alive = self._core.left(0), self._core.alive[0]
@@ -186,16 +174,14 @@ class EncircleParallelEnv(ParallelEnv, EzPickle, EngineFront):
             rewards[agent] = rew[i]
             terminations[agent] = term[i]
             truncations[agent] = trunc[i]
-            infos[agent] = {
-                "law_accel": law[i],
-                "accel": accel[i],
-                "saturated": sat[i],
-                "collided": coll[i],
-                "min_distance": dist[i],
-            }
+            infos[agent] = {name: v[i] for name, v in values.items()}
             if left is not None:
                 infos[agent]["left"] = left[i]
         self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
+
+    def _info_values(self) -> dict[str, list[Any]]:
+        """The per-pursuer infos of the last core call, one list of plain values per output."""
+        return {name: row.tolist() for name, row in self._info_rows.items()}
 
     def state_dict(self) -> dict[str, Any]:
         """The environment mid-episode (see "Snapshots" in the module docstring)."""
