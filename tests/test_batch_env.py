@@ -143,7 +143,7 @@ def test_the_outputs_table_drives_the_getters_and_the_infos():
         for name, attr in vars(_native.EnvBatch).items()
         if inspect.isdatadescriptor(attr) and isinstance(getattr(core, name), np.ndarray)
     }
-    assert sorted(getters) == sorted(names) and len(names) == 12
+    assert sorted(getters) == sorted(names)
     sizes = {"E": 2, "n": 3, "obs_dim": core.obs_dim}
     for name in names:
         doc = getattr(_native.EnvBatch, name).__doc__

@@ -1,6 +1,7 @@
 """The environment page: one text, shown by ``help(encircle.parallel_env)`` and committed as
 ``docs/environment.md``. Its argument table is generated from the one schema
-(``EnvConfig.fields()``), so the page cannot drift from the defaults.
+(``EnvConfig.fields()``) and its list of infos from the engine's output table, so the page
+cannot drift from the defaults or the outputs.
 
 Regenerate the committed file with ``python -m encircle.envs.page docs/environment.md``
 (``tests/test_env_page.py`` fails while it is out of date).
@@ -11,6 +12,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from encircle import _native
 from encircle.config import fields_table
 
 __all__ = ["page"]
@@ -197,10 +199,12 @@ environment also takes `learner` (the index of the learning pursuer, default 0).
 
 {ARGUMENTS}
 
-**Infos** per pursuer, at reset and at every step (the same keys): `law_accel` and `accel`
-[m/s^2] (last physics step; at reset the law's command at the start and 0), `saturated` (the
-bound a_max limited the controller in the last physics step), `collided`, `min_distance` [m]
-(closest approach during the decision; inf when no pair came near, and at reset).
+**Infos** per pursuer, at reset and at every step (the same keys, the engine's per-pursuer
+outputs of its table, `EnvBatch.output_names("info")`). At reset they hold what the reset
+leaves: 0 and False for what a decision writes, `min_distance` inf (no pair came near) and
+`law_accel` the law's command at the start.
+
+{INFOS}
 
 **Snapshots.** `env.state_dict()` returns the environment mid-episode as a dict (the engine's
 bytes under `"engine"`: pursuer states, clock, step counters, the agents still in the episode,
@@ -229,9 +233,19 @@ during a step raises `encircle.ConcurrentUseError`.
 """
 
 
+def infos_list() -> str:
+    """One markdown line per info of an agent, from the engine's docstrings (the core's output
+    table), without their "(E, n)" shape."""
+    return "\n".join(
+        f"- `{name}`: {getattr(_native.EnvBatch, name).__doc__.split(') ', 1)[1]}"
+        for name in _native.EnvBatch.output_names("info")
+    )
+
+
 def page() -> str:
-    """The environment page in markdown, with the schema's argument table."""
-    return _PAGE.replace("{ARGUMENTS}", fields_table())
+    """The environment page in markdown, with the schema's argument table and the infos of the
+    output table."""
+    return _PAGE.replace("{ARGUMENTS}", fields_table()).replace("{INFOS}", infos_list())
 
 
 def main(argv: list[str] | None = None) -> int:

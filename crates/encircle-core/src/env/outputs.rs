@@ -410,10 +410,10 @@ mod tests {
         );
         assert!(doc("min_distance").starts_with("(E, n) closest approach"));
         assert!(doc("min_distance").ends_with("(>= r_s) [m]."));
-        assert_eq!(
-            OutputRole::NAMES.map(|r| OUTPUTS.iter().filter(|o| o.role.name() == r).count()),
-            [4, 5, 3]
-        );
+        // What a step returns itself is Gymnasium's tuple, which every front returns by meaning.
+        let step = OUTPUTS.iter().filter(|o| o.role == OutputRole::Step);
+        let names: Vec<&str> = step.map(|o| o.name).collect();
+        assert_eq!(names, ["obs", "rewards", "terminated", "truncated"]);
     }
 
     #[test]
