@@ -395,6 +395,7 @@ impl EnvBatch {
         let (n, d) = (self.num_pursuers(), self.obs_dim());
         let agents = e * n..(e + 1) * n;
         let mut env_out = out.env(e, n, d);
+        // What the last decision wrote goes back to its initial value; the start writes the rest.
         env_out.clear();
         let (worlds, stepper, _) = self.sim.split_mut();
         let pass = Pass::new(&self.config, &self.resolved, self.options, stepper);

@@ -164,7 +164,8 @@ macro_rules! clear_share {
     };
 }
 
-/// `a.zip(b.zip(c.zip(...)))`: iterators zipped, right-nested (any number, no tuple limit).
+/// `a.zip(b.zip(c.zip(...)))`: iterators zipped, right-nested, for any number of outputs
+/// (rayon's `MultiZip` takes tuples of at most 12, the count the table has now).
 macro_rules! zip_nested {
     ($last:expr) => {
         $last
