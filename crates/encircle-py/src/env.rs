@@ -615,8 +615,9 @@ impl PyEnvBatch {
 
     /// The names of the output arrays (attributes of the same names), in the core's table
     /// order; with `role`, only those of that role: "step" (returned by a step: obs, rewards,
-    /// terminated, truncated), "info" (per-pursuer diagnostics every front puts in its infos)
-    /// or "episode" (the batch's episode bookkeeping).
+    /// terminated, truncated), "info" (per-pursuer diagnostics, in the infos of `BatchEnv` and
+    /// of every PettingZoo agent) or "episode" (the batch's episode bookkeeping, in `BatchEnv`'s
+    /// infos).
     #[staticmethod]
     #[pyo3(signature = (role=None))]
     fn output_names(role: Option<&str>) -> PyEncircleResult<Vec<&'static str>> {

@@ -51,9 +51,10 @@ impl OutputShape {
 pub enum OutputRole {
     /// Returned by a step itself (observations, rewards, terminations, truncations).
     Step,
-    /// A per-pursuer diagnostic of the last decision: in the infos of every front.
+    /// A per-pursuer diagnostic of the last decision: in the infos of `BatchEnv` and of every
+    /// PettingZoo agent.
     Info,
-    /// The batch's episode bookkeeping: in the infos of the batched front.
+    /// The batch's episode bookkeeping: in the infos of `BatchEnv`.
     Episode,
 }
 
