@@ -11,6 +11,9 @@
 //! | r_ij | [`distance`] | distance between P_i and P_j | m |
 //!
 //! `sigma` in `(0, pi)` means the pursuer revolves clockwise about the target (`theta' < 0`).
+//!
+//! The wing also holds [`kinematics`] (pursuer and target state, initial conditions, the exact
+//! zero-order-hold arc, steps of a run) and [`neighbours`] (Algorithm 1, brute force and grid).
 
 pub mod kinematics;
 pub mod neighbours;

@@ -11,6 +11,10 @@
 //!
 //! Adding a law: a variant here (its name, docs, and its arm in [`LawKind::build`]), and the
 //! law itself in its own module.
+//!
+//! The wing also holds each law, one file each: [`guidance`] (the paper's sliding-mode law,
+//! avoidance and the remedies as parameters), [`formation`] (the circular formation), and
+//! [`control`] (how a law's command and a learned action combine: law, residual, direct).
 
 pub mod control;
 pub mod formation;

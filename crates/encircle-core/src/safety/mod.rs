@@ -133,6 +133,8 @@
 //! radius adds to the margin D. Escaping zeroes the pursuer's own share, so the condition can
 //! be infeasible when an obstacle moves towards the escape circle faster than the margin
 //! allows; then the least violation is taken, as for pursuers.
+//!
+//! The wing also holds [`recoverable`]: whether a start can still be kept collision-free.
 
 pub mod recoverable;
 

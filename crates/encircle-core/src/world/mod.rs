@@ -19,6 +19,10 @@
 //! With sensing perturbations ([`crate::perturbations::sensing`]) steps 2 and 3 run on what each pursuer
 //! perceives; with an actuator lag ([`crate::perturbations::actuator`]) step 4 turns the pursuer by the lagged
 //! acceleration. Both are skipped when off.
+//!
+//! The wing's files: [`settings`] (the resolved [`settings::Settings`] a step reads), this
+//! file ([`World`]: state and accessors), `phases.rs` (the physics step as named phases) and
+//! `batch.rs` ([`BatchSim`]: E worlds, the thread-pool rule).
 
 mod batch;
 mod phases;
