@@ -17,13 +17,14 @@
 
 use std::hint::black_box;
 
-use encircle_core::env::config::{ControlSpec, EnvConfig, MetricsMode, RunOptions};
+use encircle_core::env::config::{ControlSpec, EnvConfig, RunOptions};
 use encircle_core::env::{EnvBatch, OutputBuffers};
 use encircle_core::geometry::neighbours::{NeighbourSearch, Positions, SearchMethod};
 use encircle_core::geometry::Relative;
 use encircle_core::laws::control::ControlMode;
 use encircle_core::laws::guidance::GuidanceParams;
 use encircle_core::scenario::Scenario;
+use encircle_core::world::settings::MetricsMode;
 use encircle_core::world::BatchSim;
 
 /// Physics steps run before counting starts, so that the count is of a typical step rather

@@ -229,7 +229,7 @@ impl AgentMetrics {
         self.steps += 1;
     }
 
-    /// The light-metrics step ([`crate::env::config::MetricsMode::Light`]): only the integral of
+    /// The light-metrics step ([`crate::world::settings::MetricsMode::Light`]): only the integral of
     /// a^2 [m^2/s^3] that the reward's effort term reads, for an acceleration `accel` [m/s^2]
     /// held for `dt` [s].
     #[inline]

@@ -1,7 +1,8 @@
 //! Dynamic obstacles through the environment: collisions at the hand-computed time, the
 //! observation, the safety filter, `on_collision`, the random draw and snapshots.
 
-use encircle_core::env::config::{CollisionPolicy, ControlSpec, EnvConfig, RunOptions};
+use encircle_core::env::config::{ControlSpec, EnvConfig, RunOptions};
+use encircle_core::env::episode::CollisionPolicy;
 use encircle_core::env::{EnvBatch, OutputBuffers};
 use encircle_core::laws::control::ControlMode;
 use encircle_core::perturbations::obstacles::{Motion, Obstacle, ObstacleSpec, RandomObstacles};

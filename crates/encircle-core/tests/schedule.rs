@@ -3,7 +3,8 @@
 //! episodes end only when nobody is alive and no join is pending, and snapshots taken
 //! mid-schedule restore to the same bits.
 
-use encircle_core::env::config::{CollisionPolicy, ControlSpec, EnvConfig, RunOptions};
+use encircle_core::env::config::{ControlSpec, EnvConfig, RunOptions};
+use encircle_core::env::episode::CollisionPolicy;
 use encircle_core::env::{EnvBatch, OutputBuffers};
 use encircle_core::laws::control::ControlMode;
 use encircle_core::perturbations::schedule::{Event, Leave};

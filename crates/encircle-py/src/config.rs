@@ -4,9 +4,8 @@
 //! engine types, and every value is checked by the core's [`EnvConfig::resolve`]. The defaults
 //! are the core's; `None` for any keyword means "the default".
 
-use encircle_core::env::config::{
-    group_fields, CollisionPolicy, ControlSpec, EnvConfig, Field, Group, MetricsMode, FIELDS,
-};
+use encircle_core::env::config::{group_fields, ControlSpec, EnvConfig, Field, Group, FIELDS};
+use encircle_core::env::episode::CollisionPolicy;
 use encircle_core::laws::control::{ControlMode, ResidualBase};
 use encircle_core::laws::guidance::GuidanceParams;
 use encircle_core::laws::LawKind;
@@ -15,6 +14,7 @@ use encircle_core::perturbations::schedule::Event;
 use encircle_core::perturbations::target_motion::TargetMotion;
 use encircle_core::safety::FilterKind;
 use encircle_core::scenario::Scenario;
+use encircle_core::world::settings::MetricsMode;
 use encircle_core::EncircleError;
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;

@@ -14,7 +14,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::choice::choice_enum;
-pub use crate::env::episode::CollisionPolicy;
+use crate::env::episode::CollisionPolicy;
 use crate::env::episode::{Episode, Observation};
 use crate::env::reward::RewardWeights;
 use crate::error::{require_positive, EncircleError, Result};
@@ -31,7 +31,7 @@ use crate::perturbations::target_motion::TargetMotion;
 use crate::perturbations::Overrides;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
-pub use crate::world::settings::MetricsMode;
+use crate::world::settings::MetricsMode;
 use crate::world::settings::Settings;
 
 /// Most neighbours an observation can list.

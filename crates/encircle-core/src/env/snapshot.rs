@@ -236,7 +236,8 @@ impl EnvBatch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::config::{CollisionPolicy, ControlSpec};
+    use crate::env::config::ControlSpec;
+    use crate::env::episode::CollisionPolicy;
     use crate::laws::control::ControlMode;
     use crate::scenario::env_rng;
     use rand::RngExt;
