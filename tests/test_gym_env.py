@@ -104,6 +104,13 @@ def test_registration_is_cheap_and_optional():
     )
     assert loaded.split("\n")[:2] == ["[]", "['gymnasium']"]
     _python(f"import gymnasium, encircle\nassert {ID!r} in gymnasium.registry")
+    # A package that probes for gymnasium first (torchrl calls importlib.util.find_spec at
+    # import) gets a spec nobody runs: the registration must wait for the real import.
+    _python(
+        "import importlib.util, encircle\n"
+        "assert importlib.util.find_spec('gymnasium') is not None\n"
+        f"import gymnasium\nassert {ID!r} in gymnasium.registry"
+    )
     # ... and encircle works without gymnasium (the env extra) installed.
     _python(
         "import sys\nsys.modules['gymnasium'] = None\n"

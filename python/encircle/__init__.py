@@ -131,13 +131,15 @@ def _register(registration: Any) -> None:
 class _RegisterOnImport(importlib.abc.MetaPathFinder):
     """Registers the environment when gymnasium is first imported: importing it here would add
     its import time (0.4 s against encircle's 15 ms, measured on a loaded 2-core machine) to
-    every ``import encircle``."""
+    every ``import encircle``. It stays in ``sys.meta_path`` until gymnasium is executed: a
+    package that only probes for gymnasium (``importlib.util.find_spec``, as torchrl does) gets
+    a spec that is never run, so the hook must still see the import that follows."""
 
     def find_spec(self, name: str, path: Any = None, target: Any = None) -> Any:
-        if name != "gymnasium":
+        if name != "gymnasium" or self not in sys.meta_path:
             return None
-        sys.meta_path.remove(self)
-        spec = importlib.util.find_spec(name)  # by the finders after this one
+        later = sys.meta_path[sys.meta_path.index(self) + 1 :]
+        spec = next((s for f in later if (s := f.find_spec(name, path, target)) is not None), None)
         loader = spec.loader if spec is not None else None
         if loader is None or not hasattr(loader, "exec_module"):
             return spec
@@ -145,6 +147,8 @@ class _RegisterOnImport(importlib.abc.MetaPathFinder):
 
         def exec_and_register(module: types.ModuleType) -> None:
             exec_module(module)
+            if self in sys.meta_path:
+                sys.meta_path.remove(self)
             _register(importlib.import_module("gymnasium.envs.registration"))
 
         loader.exec_module = exec_and_register  # type: ignore[method-assign]
