@@ -119,7 +119,7 @@ know them, runs into them).
 **State** (`state()`, for centralised critics): [x, y, cos chi, sin chi] of every pursuer,
 positions relative to the target over r_d, float32, in `state_space` = Box(-inf, inf, (4 n,)).
 
-**Reward** per pursuer and decision (the engine's `reward` module, one term each):
+**Reward** per pursuer and decision (the engine's `env::reward` module, one term each):
 `range_weight * (1 - min(|e_i| / r_d, 1)) - collision_penalty * collided
 - effort_weight * mean((a_i / a_max)^2) - proximity_weight * max(0, 1 - d_i / proximity_radius)^2`
 with d_i the pursuer's closest approach to any other during the decision. The range term is
@@ -156,12 +156,12 @@ configuration table below), or a scenario file's `[sensing]` table (`range_std`,
 `dropout`, `delay`) and `[actuator]` table (`tau`), set them; a keyword that is set replaces the
 table, as every world feature that the configuration sets (target motion, obstacles, schedule,
 sensing, actuator) replaces the scenario's. Each observer perceives its neighbours and the
-target through its own noisy, lossy, delayed measurements (the engine's `sensing` module docs);
-the law and the observation read that picture, while the reward, the metrics, the safety filter
-and the collision test use the true state. Under the actuator lag the applied acceleration
-follows the command as da/dt = (a_cmd - a) / tau, solved exactly over each physics step (the
-engine's `actuator` module docs). The draws come from a sensing stream of their own, so the
-episode's start is that of the run without them.
+target through its own noisy, lossy, delayed measurements (the engine's `perturbations::sensing`
+docs); the law and the observation read that picture, while the reward, the metrics, the safety
+filter and the collision test use the true state. Under the actuator lag the applied
+acceleration follows the command as da/dt = (a_cmd - a) / tau, solved exactly over each physics
+step (the engine's `perturbations::actuator` docs). The draws come from a sensing stream of
+their own, so the episode's start is that of the run without them.
 
 **With SuperSuit** (tested in `tests/test_supersuit.py`; SuperSuit 3.11):
 
