@@ -4,7 +4,9 @@
 //! `[target_motion]`, `[obstacles]`, `[[schedule]]`, `[sensing]` and `[actuator]` tables), and
 //! an [`crate::env::config::EnvConfig`] may override each feature, under one rule
 //! ([`Features::overridden_by`]): **a feature the configuration sets replaces the
-//! scenario's**; one it leaves unset (`None`, exact sensing, no lag) keeps the scenario's.
+//! scenario's**; one it leaves unset (`None`, exact sensing, no lag) keeps the scenario's. Each
+//! feature is replaced whole: any `sensing_*` keyword set replaces the scenario's whole
+//! `[sensing]` table.
 //! The RL environments and the recorded runs ([`crate::trajectory`]) merge them the same way.
 
 pub mod actuator;
