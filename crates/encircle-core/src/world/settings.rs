@@ -34,6 +34,11 @@ choice_enum! {
 }
 
 /// What every environment of a batch, and a recorded run, steps under.
+///
+/// Made and checked by [`crate::env::config::EnvConfig::resolve_settings`]; nothing checks it
+/// again. The fields are public so that Rust callers (the benches, the tests) can vary one
+/// field of a checked value, such as the neighbour search; such a caller owns that field's
+/// validity.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
     /// The scenario with `n_pursuers`, `params`, `dt` and the configuration's world features
