@@ -5,8 +5,7 @@
 //! raise `encircle.ConfigError` naming the argument, the value and what it accepts instead.
 
 use encircle_core::error::{require_finite, EncircleError};
-use encircle_core::geometry::kinematics::require_coordinates;
-use encircle_core::geometry::kinematics::{PursuerState, TargetState};
+use encircle_core::geometry::kinematics::{require_coordinates, PursuerState, TargetState};
 use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::conversion::FromPyObjectOwned;
 use pyo3::prelude::*;

@@ -14,13 +14,11 @@
 use serde::{Deserialize, Serialize};
 
 use crate::choice::choice_enum;
-use crate::env::episode::CollisionPolicy;
-use crate::env::episode::{Episode, Observation};
+use crate::env::episode::{CollisionPolicy, Episode, Observation};
 use crate::env::reward::RewardWeights;
 use crate::error::{require_positive, EncircleError, Result};
 use crate::geometry::neighbours::SearchMethod;
-use crate::laws::control::Residual;
-use crate::laws::control::{ControlMode, ResidualBase};
+use crate::laws::control::{ControlMode, Residual, ResidualBase};
 use crate::laws::guidance::GuidanceParams;
 use crate::laws::LawKind;
 use crate::perturbations::actuator::Actuator;
@@ -31,8 +29,7 @@ use crate::perturbations::target_motion::TargetMotion;
 use crate::perturbations::Overrides;
 use crate::safety::{FilterKind, SafetyFilter};
 use crate::scenario::Scenario;
-use crate::world::settings::MetricsMode;
-use crate::world::settings::Settings;
+use crate::world::settings::{MetricsMode, Settings};
 
 /// Most neighbours an observation can list.
 pub const MAX_NEIGHBOURS: usize = 16;
@@ -438,7 +435,6 @@ impl EnvConfig {
         let episode = Episode {
             substeps,
             max_steps,
-            decision_time: substeps as f64 * dt,
             reward: self.reward_weights(settings.params().sensing_range)?,
             on_collision: self.on_collision,
             observation: Observation {

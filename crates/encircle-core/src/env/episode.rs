@@ -35,8 +35,6 @@ pub struct Episode {
     pub substeps: usize,
     /// Decisions per episode before truncation (>= 1).
     pub max_steps: u32,
-    /// Length of a decision [s].
-    pub decision_time: f64,
     /// The reward weights.
     pub reward: RewardWeights,
     /// What a collision does to the episode.

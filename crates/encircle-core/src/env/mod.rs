@@ -199,7 +199,7 @@ impl Slot<'_> {
                 radius: p.radius,
                 collided: self.out.collided[i],
                 mean_sq_accel: (world.metrics()[i].effort_l2 - self.effort_before[i])
-                    / ep.decision_time
+                    / (ep.substeps as f64 * set.dt())
                     / a2,
                 min_distance: self.out.min_distance[i],
             };

@@ -53,8 +53,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{require_finite, require_non_negative, EncircleError, Result};
-use crate::geometry::kinematics::{require_coordinates, InitialPursuer};
-use crate::geometry::kinematics::{PursuerState, TargetState};
+use crate::geometry::kinematics::{require_coordinates, InitialPursuer, PursuerState, TargetState};
 use crate::metrics::AgentMetrics;
 
 /// Range of a drawn joiner's entry, in units of r_d: outside the circle.

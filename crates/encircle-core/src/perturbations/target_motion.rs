@@ -27,8 +27,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{number, require_finite, EncircleError, Result};
-use crate::geometry::kinematics::MAX_COORDINATE;
-use crate::geometry::kinematics::{advance, wrap_angle, PursuerState, TargetState};
+use crate::geometry::kinematics::{advance, wrap_angle, PursuerState, TargetState, MAX_COORDINATE};
 use crate::laws::guidance::MAX_PARAM;
 
 /// Most waypoints a path may have.
